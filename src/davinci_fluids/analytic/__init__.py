@@ -1,0 +1,21 @@
+"""Closed-form solutions (THEORY.md §4)."""
+
+from davinci_fluids.analytic.channel import (
+    free_end_plug_width,
+    monotone_profile,
+    parabolic_half_width,
+    parabolic_plug_acceleration,
+    parabolic_plug_velocity,
+    parabolic_profile,
+    power_law_half_width,
+)
+
+__all__ = [
+    "free_end_plug_width",
+    "monotone_profile",
+    "parabolic_half_width",
+    "parabolic_plug_acceleration",
+    "parabolic_plug_velocity",
+    "parabolic_profile",
+    "power_law_half_width",
+]
