@@ -1,0 +1,187 @@
+"""Finite-volume channel solver: each implicit Euler step is one exact weighted TV prox.
+
+Discretisation (THEORY.md §3).  Cells i of width h_i carry the mean velocity u_i.  Integrating
+ρ ∂ₜv = ρg + f + ∂ₓ(γσ_xx sgn ∂ₓv) over a cell and a step, implicitly in the friction, gives
+
+.. math::
+
+    m_i (u_i^{n+1} - w_i) = s_{i+1} - s_i,\\qquad
+    w_i = u_i^n + \\Delta t\\,(g + f_i^{n+1}/\\rho_i),\\qquad m_i = \\rho_i h_i,
+
+where s_k/Δt is the friction flux γσ_xx sgn(∂ₓv) on face k, set-valued at zero jump.  These are
+exactly the optimality conditions of
+
+.. math::
+
+    u^{n+1} = \\operatorname{argmin}_u \\tfrac12\\sum_i m_i (u_i - w_i)^2
+        + \\Delta t \\sum_f c_f |u_{f+1} - u_f| + \\Delta t \\sum_{walls} c_w |u_b - V_w|,
+
+with c_f = γσ_xx at interior faces and c_w = γ_w σ_xx at frictional walls, solved exactly by
+:func:`davinci_fluids.prox.tv1d`.  No regularisation of sgn: plugs are exactly uniform.
+
+The friction flux is recovered from the same conditions (:func:`friction_fluxes`), which gives
+plug forces as boundary integrals (FrictionForce) and exact discrete budgets.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from davinci_fluids.geometry.channel import Channel
+from davinci_fluids.model.material import DaVinciMaterial, Forcing
+from davinci_fluids.prox import tv1d
+
+
+@dataclass(frozen=True)
+class StepResult:
+    """One implicit step: the new velocity and what the budgets need.
+
+    Attributes
+    ----------
+    velocity : (N,) new cell velocities [m s⁻¹].
+    flux : (N+1,) friction impulse per area s_k on every face k (walls at 0 and N) over the
+        step [Pa s]; flux/Δt is the friction stress.  Positive s_k pushes cell k upward (+ẑ).
+    forcing_impulse : (N,) impulse of gravity and body force per area on each cell [Pa s].
+    """
+
+    velocity: np.ndarray
+    flux: np.ndarray
+    forcing_impulse: np.ndarray
+
+
+class ChannelGridSolver:
+    """Exact implicit-Euler stepper of the channel flow on a finite-volume grid.
+
+    Parameters
+    ----------
+    material, forcing, channel
+        The model and the domain; validated when this object is built.
+
+    Notes
+    -----
+    With no forcing, uniform weights and free or far walls, one step of size t *is* the
+    exact TV flow at time t (THEORY.md §3, after Jalalzai); the step size then matters only
+    for output times.  With forcing, walls and non-uniform weights, implicit Euler is first
+    order in Δt.
+    """
+
+    name = "grid"
+
+    def __init__(self, material: DaVinciMaterial, forcing: Forcing, channel: Channel) -> None:
+        self.material = material
+        self.forcing = forcing
+        self.channel = channel
+        x = channel.centers
+        faces = channel.faces
+        self.x = x
+        self.density = material.density_at(x)
+        self.mass = self.density * channel.widths
+        sigma_faces = material.normal_stress_at(faces)
+        #: Coulomb capacities γσ_xx on every face [Pa]; the two ends hold the wall values.
+        self.capacity = material.friction * sigma_faces
+        self.capacity[0] = channel.left.friction * sigma_faces[0] if channel.left.has_friction else 0.0
+        self.capacity[-1] = channel.right.friction * sigma_faces[-1] if channel.right.has_friction else 0.0
+        if channel.periodic:
+            # the seam is an ordinary interior face of the cycle (σ is periodic in practice;
+            # the mean of the two end values keeps the problem symmetric if it is not)
+            self.seam_capacity = material.friction * 0.5 * (sigma_faces[0] + sigma_faces[-1])
+            self.capacity[0] = self.capacity[-1] = 0.0
+        else:
+            self.seam_capacity = 0.0
+        self._uniform_mass = bool(np.all(self.mass == self.mass[0]))
+
+    def forcing_impulse(self, t_new: float, dt: float) -> np.ndarray:
+        """Impulse per area of gravity and body force over a step ending at t_new [Pa s]."""
+        impulse = self.mass * self.forcing.gravity * dt
+        if self.forcing.body_force is not None:
+            impulse = impulse + dt * self.forcing.body_force_at(self.x, t_new) * self.channel.widths
+        return impulse
+
+    def wall_velocities(self, t: float) -> tuple[float, float]:
+        """(V_left, V_right) at time t [m s⁻¹]."""
+        return self.channel.left.velocity_at(t), self.channel.right.velocity_at(t)
+
+    def step(self, velocity: np.ndarray, t: float, dt: float) -> StepResult:
+        """Advance from t to t + dt by one exact implicit Euler step."""
+        t_new = t + dt
+        impulse = self.forcing_impulse(t_new, dt)
+        w = velocity + impulse / self.mass
+        v_left, v_right = self.wall_velocities(t_new)
+        left = (dt * self.capacity[0], v_left) if self.capacity[0] > 0 else None
+        right = (dt * self.capacity[-1], v_right) if self.capacity[-1] > 0 else None
+        u = tv1d(
+            w,
+            dt * self.capacity[1:-1],
+            None if self._uniform_mass and self.mass[0] == 1.0 else self.mass,
+            left_wall=left,
+            right_wall=right,
+            periodic=dt * self.seam_capacity if self.channel.periodic else None,
+        )
+        flux = friction_fluxes(
+            u, w, self.mass, dt * self.capacity, (v_left, v_right),
+            dt * self.seam_capacity if self.channel.periodic else None,
+        )  # fmt: skip
+        return StepResult(u, flux, impulse)
+
+
+def friction_fluxes(
+    u: np.ndarray,
+    w: np.ndarray,
+    mass: np.ndarray,
+    capacity: np.ndarray,
+    wall_velocity: tuple[float, float],
+    seam_capacity: float | None = None,
+) -> np.ndarray:
+    """Friction impulses s_k on faces k = 0..N from a solved step (the dual variable).
+
+    From m_i (u_i − w_i) = s_{i+1} − s_i, s is known up to s_0, which is fixed by any face where
+    the Coulomb law is sharp: s_k = c_k sgn(u_k − u_{k−1}) at a jump, s_0 = c_L sgn(u_0 − V_L) at
+    a slipping wall, s_0 = 0 at a free end.  Where no such face exists (one rigid plug held by
+    the walls) the flux is not unique and the feasible value nearest zero is returned.
+
+    Parameters
+    ----------
+    u, w, mass : (N,) solution, data and cell masses.
+    capacity : (N+1,) Δt·c on faces; entries 0 and N are the walls (0 for a free end).
+    wall_velocity : (V_L, V_R).
+    seam_capacity : Δt·c of the periodic seam, or None.
+
+    Returns
+    -------
+    (N+1,) array; for a periodic channel entries 0 and N are equal (the seam).
+    """
+    n = u.size
+    cumulative = np.concatenate(([0.0], np.cumsum(mass * (u - w))))  # s_k − s_0
+    if seam_capacity is None and capacity[0] == 0.0:
+        return cumulative  # free left end: s_0 = 0
+    jumps = np.diff(u)
+    scale = np.max(np.abs(u)) + np.max(np.abs(w)) + 1e-300
+    tol = 2 * n * np.finfo(float).eps * scale
+    candidates = []  # (|jump|, s_0) from every face where the Coulomb law is sharp
+    big = np.flatnonzero(np.abs(jumps) > tol)
+    if big.size:
+        k = big[np.argmax(np.abs(jumps[big]))] + 1
+        candidates.append((abs(jumps[k - 1]), capacity[k] * np.sign(jumps[k - 1]) - cumulative[k]))
+    if seam_capacity is not None:
+        jump = u[0] - u[-1]
+        if abs(jump) > tol:
+            candidates.append((abs(jump), seam_capacity * np.sign(jump)))
+    else:
+        slip_left = u[0] - wall_velocity[0]
+        if capacity[0] > 0 and abs(slip_left) > tol:
+            candidates.append((abs(slip_left), capacity[0] * np.sign(slip_left)))
+        slip_right = wall_velocity[1] - u[-1]
+        if capacity[-1] > 0 and abs(slip_right) > tol:
+            candidates.append((abs(slip_right), capacity[-1] * np.sign(slip_right) - cumulative[-1]))
+        elif capacity[-1] == 0:
+            candidates.append((np.inf, -cumulative[-1]))  # free right end: s_N = 0
+    if candidates:
+        s0 = max(candidates, key=lambda c: c[0])[1]
+    else:
+        # one plug stuck to the walls: any s_0 within both capacities is a valid flux
+        upper = min(capacity[0], capacity[-1] - cumulative[-1])
+        lower = max(-capacity[0], -capacity[-1] - cumulative[-1])
+        s0 = float(np.clip(0.0, lower, upper))
+    return s0 + cumulative
