@@ -166,3 +166,33 @@ def psi_front_speed(
     if jump == 0.0:
         return float("nan")
     return float(-num / jump)
+
+
+def edge_position(
+    velocity: np.ndarray, x: np.ndarray, dx: float, inner: int, outer: int, n: int, periodic: bool
+) -> float:
+    """Sub-cell position of a plug edge between plug cell ``inner`` and outer cell ``outer``.
+
+    The cells outside a plug are untouched samples of the outer profile (THEORY.md §3: a
+    monotone region keeps its shape), and the true edge is where that profile meets the plug
+    velocity.  Extrapolating the outer profile linearly from its first two cells to the plug
+    velocity locates the edge to O(Δx²) instead of the O(Δx) of the cell face.  Falls back to
+    the face between the two cells where the extrapolation is not monotone.
+    """
+    step = 1 if outer > inner else -1
+    x_inner = x[0] + inner * dx  # unwrapped: indices may leave [0, N) on a periodic channel
+    face = x_inner + 0.5 * dx * step
+    beyond = outer + step
+    if not periodic and not (0 <= beyond < n):
+        return float(face)
+    outer_i, beyond_i = outer % n, beyond % n
+    v_plug = velocity[inner % n]
+    slope = velocity[beyond_i] - velocity[outer_i]  # per cell, moving away from the plug
+    gap = v_plug - velocity[outer_i]
+    if slope == 0.0 or np.sign(gap) != np.sign(-slope) and gap != 0.0:
+        return float(face)
+    # outer profile: u(outer + s*step) = u_outer + s*slope; solve u = v_plug for s in [-1, 0]
+    s = gap / slope
+    s = min(max(s, -1.0), 0.0)
+    x_outer = x_inner + step * dx  # centre of the outer cell
+    return float(x_outer + s * step * dx)

@@ -404,13 +404,16 @@ class _Tracker:
         self.v_range = float(np.ptp(vs))
         self.v_scale = float(np.max(np.abs(vs))) + self.v_range
         if f.periodic:
-            seam = abs(vs[-1] - vs[0])
+            # Evaluate the raw profiles at both ends (the wrapped ones would agree trivially).
+            ends = np.array([a, b])
+            raw = initial(x=ends)
+            seam = abs(raw[1] - raw[0])
             if seam > 1e-9 * self.v_scale + 1e-300:
                 raise FrontTrackingUnsupported(
                     f"the initial velocity jumps by {seam:.3g} m/s across the periodic seam "
                     f"x = {a:g} ≡ {b:g}; front tracking needs a continuous v0"
                 )
-            sig = f.traction(np.array([a, b]))
+            sig = material.normal_stress_at(ends)
             if abs(sig[1] - sig[0]) > 1e-9 * max(abs(sig[0]), 1e-300):
                 raise FrontTrackingUnsupported(
                     "the normal stress is discontinuous across the periodic seam"
@@ -604,11 +607,11 @@ class _Tracker:
             )
 
     def _build_cumulative(self) -> None:
-        """∫ρ dx and ∫ρ(v₀ − v_ref) dx on each interval (Gauss–Legendre) and cumulated.
+        """∫ρ dx and ∫ρ(v₀ − v_ref) dx on each sampling interval (Gauss–Legendre).
 
-        The running sums serve the totals and the breaking check only: plug integrals are
-        summed afresh over their own intervals (see :meth:`_plug_integrals`), because a
-        difference of two running sums carries the round-off of every term before them.
+        The running mass serves the breaking check only: plug integrals are summed afresh
+        over their own intervals (see :meth:`_plug_integrals`), because a difference of two
+        running sums carries the round-off of every term before them.
         """
         f = self.f
         x = self.nodes
@@ -620,9 +623,8 @@ class _Tracker:
         self.I_rho = half * (r @ _GL_W)
         self.I_mom = half * ((r * (v - self.v_ref)) @ _GL_W)
         self.C_rho = np.r_[0.0, np.cumsum(self.I_rho)]
-        self.C_mom = np.r_[0.0, np.cumsum(self.I_mom)]
-        self.M_total = float(self.C_rho[-1])
-        self.P_total = float(self.C_mom[-1])
+        self.M_total = math.fsum(self.I_rho)
+        self.P_total = math.fsum(self.I_mom)
 
     def _build_fold_times(self) -> None:
         """When the outer slope would change sign: s ∂ₓv_out = |v₀'| + κ' t (σ non-uniform)."""
@@ -690,9 +692,7 @@ class _Tracker:
         if self._piece_cache is not None and self._piece_cache[0] == t:
             return self._piece_cache[1]
         g = self.f.g
-        vals = [
-            (p.v0 + (g + p.s * p.kappa) * t, p.dv0 + p.s * p.dkappa * t) for p in self.pieces
-        ]
+        vals = [(p.v0 + (g + p.s * p.kappa) * t, p.dv0 + p.s * p.dkappa * t) for p in self.pieces]
         self._piece_cache = (t, vals)
         return vals
 
@@ -762,8 +762,8 @@ class _Tracker:
             active[idx[done]] = False
         return x, clamp
 
-    def _cumulative(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(∫ₐˣ ρ, ∫ₐˣ ρ(v₀ − v_ref)) at extended positions x."""
+    def _mass_to(self, x: np.ndarray) -> np.ndarray:
+        """∫ₐˣ ρ dx at extended positions x (running sum plus a partial interval)."""
         f = self.f
         x = np.asarray(x, dtype=float)
         if f.periodic:
@@ -776,14 +776,8 @@ class _Tracker:
         j = np.clip(np.searchsorted(nodes, xr, side="right") - 1, 0, nodes.size - 2)
         half = 0.5 * (xr - nodes[j])
         pts = (nodes[j] + half)[:, None] + half[:, None] * _GL_X[None, :]
-        v = f.v0(pts.ravel()).reshape(pts.shape)
         r = f.rho(pts.ravel()).reshape(pts.shape)
-        part_r = half * (r @ _GL_W)
-        part_m = half * ((r * (v - self.v_ref)) @ _GL_W)
-        return (
-            k * self.M_total + self.C_rho[j] + part_r,
-            k * self.P_total + self.C_mom[j] + part_m,
-        )
+        return k * self.M_total + self.C_rho[j] + half * (r @ _GL_W)
 
     def _plug_integrals(self, l: np.ndarray, r: np.ndarray, V: np.ndarray):
         """(M, ∫ₗʳ ρ (v₀ − V) dx) for plugs [l, r] (extended coordinates).
@@ -932,8 +926,8 @@ class _Tracker:
         wide = np.where(Q >= 0, lo, hi)  # Newton converges monotonically from the wide side
         Vk = np.where(np.isfinite(guess), np.clip(guess, lo, hi), wide)
         t_scale = abs(f.g) * t + self.kappa_max * t
-        tol_d = 2 * _EPS * (
-            self.rho_max * f.length * (self.v_scale + t_scale) + np.abs(Q) + 1e-300
+        tol_d = (
+            2 * _EPS * (self.rho_max * f.length * (self.v_scale + t_scale) + np.abs(Q) + 1e-300)
         )
         tol_v = 4 * _EPS * (np.abs(Vk) + self.v_scale + t_scale)
         active = np.ones(n, dtype=bool)
@@ -944,7 +938,6 @@ class _Tracker:
         Dk = np.zeros(n)
         cl = np.zeros(n)
         cr = np.zeros(n)
-        clamp_any = np.zeros(n, dtype=bool)
         for _ in range(200):
             idx = np.flatnonzero(active)
             if idx.size == 0:
@@ -952,10 +945,10 @@ class _Tracker:
             il = idx[has_l[idx]]
             ir = idx[has_r[idx]]
             if il.size:
-                xl, cpl = self._roots(t, lp[il], Vk[il])
+                xl, _ = self._roots(t, lp[il], Vk[il])
                 lk[il] = xl + lshift[il]
             if ir.size:
-                xr, cpr = self._roots(t, rp[ir], Vk[ir])
+                xr, _ = self._roots(t, rp[ir], Vk[ir])
                 rk[ir] = xr + rshift[ir]
             Mk[idx], dev = self._plug_integrals(lk[idx], rk[idx], Vk[idx])
             cl[idx] = np.where(has_l[idx], f.traction(lk[idx]), 0.0)
@@ -978,10 +971,10 @@ class _Tracker:
             Vk[idx[upd]] = Vn[upd]
             final[idx[upd & (tiny | narrow)]] = True
             active[idx[conv]] = False
-        else:  # pragma: no cover - the bracket halves at worst
+        if active.any():  # pragma: no cover - the bracket halves at worst
             raise SimulationError(f"plug velocity iteration did not converge at t = {t:.6g}")
-        Fres = Dk - Q
-        clamp_any = np.abs(Fres) > 1e3 * tol_d
+        # A residual left means V sits at the end of its range: the root lies beyond it.
+        clamp_any = np.abs(Dk - Q) > 1e3 * tol_d
         V[where] = Vk
         l[where] = lk
         r[where] = rk
@@ -1014,9 +1007,7 @@ class _Tracker:
 
     def run(self, times: np.ndarray) -> tuple[list[_State], list[dict]]:
         plugs = self.initial_plugs()
-        events = [
-            {"time": 0.0, "kind": "nucleation", "plug_ids": [p.id]} for p in plugs
-        ]
+        events = [{"time": 0.0, "kind": "nucleation", "plug_ids": [p.id]} for p in plugs]
         st = self.solve(0.0, plugs)
         self.remember(st)
         t_cur = 0.0
@@ -1104,7 +1095,8 @@ class _Tracker:
             left, right = plugs[pos[li]], plugs[pos[ri]]
             new = self.merged(left, right)
             kind = "wall" if (self.is_end(left) or self.is_end(right)) else "merge"
-            new.guess_t, new.guess_v = t_e, 0.5 * (vel.get(left_id, math.nan) + vel.get(right_id, math.nan))
+            # Velocities are equal at contact: either is a good first guess.
+            new.guess_t, new.guess_v = t_e, vel.get(left_id, vel.get(right_id, math.nan))
             if self.f.periodic and len(plugs) == 2:
                 new.whole = True
                 new.contact = float(self.f.wrap(ends.get(left_id, self.f.a)))
@@ -1163,11 +1155,11 @@ class _Tracker:
             xs = self.nodes
             for sh in (-f.length, 0.0, f.length) if f.periodic else (0.0,):
                 y = xs + sh
-                mask = (y > lo) & (y < hi)
+                mask = (y >= lo) & (y <= hi)  # closed: a free end is a plug edge
                 if not mask.any():
                     continue
                 inside |= mask
-                Rl, _ = self._cumulative(np.array([lo]))
+                Rl = self._mass_to(np.array([lo]))
                 Ry = self.C_rho[mask] + (sh / f.length) * self.M_total
                 flux = st.FL[i] + (st.Vdot[i] - f.g) * (Ry - Rl[0])
                 excess = np.abs(flux) - self.c_n[mask] * (1 + _CHECK_RTOL) - 1e-12 * self.c_max
