@@ -264,17 +264,20 @@ def kkt_residual(c: Case, u: np.ndarray) -> float:
     Stationarity gives the face duals s_f = sum_{i<=f} m_i (u_i - w_i); optimality is
     |s_f| <= lam_f, s_f = lam_f sign(u_{f+1} - u_f) on faces that jump, and s_{N-1} = 0.
     """
-    m = 1.0 if c.mass is None else c.mass
-    s = np.cumsum(m * (u - c.w))
+    # extended precision, so that the certificate's own cumsum round-off (~N eps) is not
+    # mistaken for the solver's
+    ld = np.longdouble
+    m = ld(1.0) if c.mass is None else c.mass.astype(ld)
+    s = np.cumsum(m * (u.astype(ld) - c.w.astype(ld)))
     lam = np.broadcast_to(np.asarray(c.lam, dtype=float), (u.size - 1,))
     sf, closure = s[:-1], s[-1]
     jump = np.diff(u)
     tol = 64 * EPS * (np.max(np.abs(u)) + 1.0)
     moving = np.abs(jump) > tol
-    viol = np.maximum(np.abs(sf) - lam, 0.0)
-    comp = np.where(moving, np.abs(sf - lam * np.sign(jump)), 0.0)
+    viol = np.maximum(np.abs(sf) - lam, 0.0).astype(float)
+    comp = np.where(moving, np.abs(sf - lam * np.sign(jump)), 0.0).astype(float)
     scale = max(float(np.max(lam)), 1e-300)
-    return float(max(viol.max(initial=0.0), comp.max(initial=0.0), abs(closure)) / scale)
+    return float(max(viol.max(initial=0.0), comp.max(initial=0.0), float(abs(closure))) / scale)
 
 
 @dataclass
@@ -560,7 +563,8 @@ def main(argv: list[str] | None = None) -> int:
         "peers are quadratic on this data).",
         "",
         info,
-        f"- benchmark wall time {wall:.0f} s",
+        f"- benchmark wall time {wall:.0f} s; load average at end {os.getloadavg()[0]:.2f} "
+        "(2-core machine: a load above ~1 means another job shared it)",
         "",
         md_table,
         "### KKT certificate of ours (max violation / max lam)\n",
@@ -568,6 +572,17 @@ def main(argv: list[str] | None = None) -> int:
         "",
         "### Goals\n",
         *glines,
+        "",
+        "### Notes on the peers\n",
+        "- prox-tv's weighted `tv1w_1d` (taut string) is quadratic on (b): about 0.025 s at "
+        "1e4 and 2.5 s at 1e5, so it is skipped at 1e6; its unweighted default (hybrid taut "
+        "string) and `tvd_2017` stay linear. (prox-tv's `condat` and `linearizedtautstring` "
+        "methods and TVDCondat2013's `tvd_2013` are also quadratic on (b): ~3 s at 1e5; not "
+        "rows here.)",
+        "- The iterative peers barely move from w when lam is large (b, b'): their duals must "
+        "grow to |p| = lam in steps of O(|∇w|), so even 2000 Chambolle iterations or 200 "
+        "FISTA iterations leave errors of the size of the plug depth. On (a) they converge "
+        "slowly (1e-2 after 200–2000 iterations).",
     ])
     print()
     print(md_table)

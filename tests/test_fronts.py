@@ -103,7 +103,7 @@ def test_parabolic_maximum_matches_plug_position_velocity_and_acceleration():
     assert sol.velocity.shape == (times.size, channel.cells)
     np.testing.assert_array_equal(sol.x, channel.centers)
     v0 = U - alpha * (channel.centers / x0) ** 2
-    np.testing.assert_allclose(sol.velocity[0], v0, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(sol.velocity[0], v0, rtol=0, atol=1e-13)  # numexpr vs NumPy
     centre = records(sol, plug_id=1)
     assert len(centre) == times.size  # the end plugs (ids 0 and 2) never reach it
     for d in centre[1:]:
@@ -357,7 +357,7 @@ def test_plug_matches_independent_integration_of_accel_and_psinormal():
 
     def rhs(t, y):
         V, lo, hi = y
-        mass = quad(rho, lo, hi, epsabs=1e-15, epsrel=1e-14)[0]
+        mass = quad(rho, lo, hi, epsabs=1e-15, epsrel=1e-13)[0]
         vdot = g + (-c(hi) - c(lo)) / mass
         (kl, dkl), (kr, dkr) = kappa(lo), kappa(hi)
         dl = (vdot - (g + kl)) / (dv0(lo) + dkl * t)
@@ -407,13 +407,18 @@ def test_refuses_what_it_cannot_follow():
     with pytest.raises(FrontTrackingUnsupported, match="seam"):
         solve_fronts(DaVinciMaterial(), Forcing(0.0), periodic, Profile("x"), [0.1])
     with pytest.raises(FrontTrackingUnsupported, match="seam"):
-        solve_fronts(DaVinciMaterial(1, "2 + x"), Forcing(0.0), periodic, Profile("sin(pi*x)"), [1])
-    # σ = 2 − x² makes s ∂ₓv_out = |v₀'| − γ t/... vanish at x = 0 at t = 0.02: a new
-    # extremum forms in the outer flow, which front tracking refuses rather than ignores.
+        solve_fronts(
+            DaVinciMaterial(1, "2 + x"), Forcing(0.0), periodic, Profile("sin(pi*x)"), [1]
+        )
+    # σ = 2 − x², γ = ½, ρ = 1: κ' = γσ''/ρ = −1, so s ∂ₓv_out = |v₀'| + κ't = 0.02 + 3x² − t
+    # first vanishes at x = 0, t = 0.02: a new extremum forms in the outer flow, which front
+    # tracking refuses rather than ignores (the end plugs are still far away then).
     material = DaVinciMaterial(1.0, "2 - x**2", 0.5)
     with pytest.raises(FrontTrackingUnsupported, match=r"new extremum .* x = 0 m, t = 0\.02"):
         solve_fronts(material, Forcing(0.0), Channel(-1, 1, 100), Profile("x**3 + 0.02*x"), [0.1])
-    ok = solve_fronts(material, Forcing(0.0), Channel(-1, 1, 100), Profile("x**3 + 0.02*x"), [0.019])
+    ok = solve_fronts(
+        material, Forcing(0.0), Channel(-1, 1, 100), Profile("x**3 + 0.02*x"), [0.019]
+    )
     assert ok.events[-1]["kind"] == "nucleation"
 
 

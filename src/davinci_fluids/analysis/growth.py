@@ -1,0 +1,136 @@
+"""Growth-law fits of plugs, with the analytic law where the case has one.
+
+A plug nucleated at a non-degenerate interior maximum or minimum grows as
+l = A t^{1/3} with A = (3γσ/(2ρ c₂))^{1/3}, c₂ = |v₀''|/2 — (PlugPosition) read with α
+(THEORY.md §2.4, §4.2).  A plug at a free end, where v₀ has slope s, grows as
+w = (2γσ/(ρ|s|))^{1/2} t^{1/2} (see :func:`davinci_fluids.analytic.free_end_plug_width`).
+Both are fitted as straight lines in log–log coordinates on the plug's life before any merge,
+using only snapshots where the plug spans enough cells to be resolved.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+#: fewest cells a plug must span for its size to enter a fit
+MIN_FIT_CELLS = 8
+
+
+def _curvature(v0: Callable[[np.ndarray], np.ndarray], x: float, h: float) -> float:
+    """Second derivative of the initial profile at x by a 4th-order central difference."""
+    pts = x + h * np.array([-2.0, -1.0, 0.0, 1.0, 2.0])
+    vals = v0(pts)
+    return float((-vals[0] + 16 * vals[1] - 30 * vals[2] + 16 * vals[3] - vals[4]) / (12 * h**2))
+
+
+def _slope(v0: Callable[[np.ndarray], np.ndarray], x: float, h: float) -> float:
+    pts = x + h * np.array([-2.0, -1.0, 1.0, 2.0])
+    vals = v0(pts)
+    return float((vals[0] - 8 * vals[1] + 8 * vals[2] - vals[3]) / (12 * h))
+
+
+def fit_growth(
+    rows: list[dict[str, float]],
+    events: list,
+    *,
+    initial: Callable[[np.ndarray], np.ndarray],
+    traction: Callable[[np.ndarray], np.ndarray],
+    density: Callable[[np.ndarray], np.ndarray],
+    domain: tuple[float, float],
+    dx: float,
+    periodic: bool,
+) -> list[dict[str, object]]:
+    """One entry per plug that grew from an extremum or a free end.
+
+    Parameters
+    ----------
+    rows
+        Plug records (time, plug_id, left, right, width, cells, at_wall, ...).
+    events
+        (time, kind, ids) tuples; a plug's fit stops at its first merge.
+    initial, traction, density
+        v₀(x), γσ_xx(x) and ρ(x) as vectorised callables, for the analytic prefactors.
+    domain, dx, periodic
+        The channel, for locating wall plugs and the finite-difference step.
+
+    Returns
+    -------
+    list of dicts: plug_id, kind ("interior" or "wall"), size measure, fitted exponent and
+    prefactor with the number of points and time range, and analytic exponent/prefactor
+    (None where there is no closed form, e.g. a degenerate extremum).
+    """
+    merged_at: dict[int, float] = {}
+    for t, kind, ids in events:
+        if kind == "merge":
+            for pid in ids:
+                merged_at.setdefault(pid, t)
+    by_id: dict[int, list[dict[str, float]]] = {}
+    for r in rows:
+        by_id.setdefault(int(r["plug_id"]), []).append(r)
+    results = []
+    a, b = domain
+    h = 1e-3 * (b - a)
+    for pid, recs in sorted(by_id.items()):
+        recs = sorted(recs, key=lambda r: r["time"])
+        first = recs[0]
+        if len(recs) < 3:
+            continue
+        at_wall = bool(first["at_wall"])
+        if first["cells"] > max(4 * MIN_FIT_CELLS, 0.05 * (b - a) / dx) and first["time"] > 0:
+            continue  # born large (e.g. by a split): not a growth from a point
+        stop = merged_at.get(pid, np.inf)
+        use = [
+            r for r in recs
+            if r["time"] > 0 and r["time"] < stop and r["cells"] >= MIN_FIT_CELLS
+            and (at_wall or not r["at_wall"])
+        ]  # fmt: skip
+        if len(use) < 3:
+            continue
+        t = np.array([r["time"] for r in use])
+        if at_wall:
+            size = np.array([r["width"] for r in use])
+            measure = "width"
+            x_wall = a if abs(first["left"] - a) < abs(first["right"] - b) else b
+            x_probe = min(max(x_wall, a + 2 * h), b - 2 * h)
+            s = _slope(initial, x_probe, h)
+            tr, rho = float(traction(np.array([x_wall]))[0]), float(density(np.array([x_wall]))[0])
+            analytic = (0.5, float(np.sqrt(2 * tr / (rho * abs(s))))) if s != 0 else (None, None)
+            origin = x_wall
+        else:
+            size = np.array([r["width"] for r in use]) / 2.0
+            measure = "half_width"
+            origin = _centre(first, (a, b), periodic)
+            c2 = abs(_curvature(initial, origin, h)) / 2.0
+            tr = float(traction(np.array([origin]))[0])
+            rho = float(density(np.array([origin]))[0])
+            # a curvature below round-off of the difference formula means a degenerate extremum
+            scale = max(abs(float(initial(np.array([origin]))[0])), 1.0)
+            degenerate = c2 * h**2 < 1e-9 * scale
+            analytic = (None, None) if degenerate else (1.0 / 3.0, float(np.cbrt(3 * tr / (2 * rho * c2))))
+        slope, intercept = np.polyfit(np.log(t), np.log(size), 1)
+        results.append(
+            {
+                "plug_id": pid,
+                "kind": "wall" if at_wall else "interior",
+                "origin": float(origin),
+                "size": measure,
+                "fit_exponent": float(slope),
+                "fit_prefactor": float(np.exp(intercept)),
+                "fit_points": int(len(use)),
+                "fit_time_range": [float(t[0]), float(t[-1])],
+                "analytic_exponent": analytic[0],
+                "analytic_prefactor": analytic[1],
+            }
+        )
+    return results
+
+
+def _centre(rec: dict[str, float], domain: tuple[float, float], periodic: bool) -> float:
+    left, right = rec["left"], rec["right"]
+    if periodic and left > right:  # across the seam
+        length = domain[1] - domain[0]
+        c = 0.5 * (left + right + length)
+        return c - length if c >= domain[1] else c
+    return 0.5 * (left + right)

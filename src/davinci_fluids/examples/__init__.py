@@ -1,0 +1,1 @@
+"""Built-in example configs (the default run is paper_parabola.toml)."""

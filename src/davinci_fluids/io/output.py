@@ -1,0 +1,89 @@
+"""Writing a run's products: result.nc, plugs.csv, summary.json and figures, atomically.
+
+Every file is written under a temporary name in the same directory and moved into place with
+:func:`os.replace`, so an interrupted write never leaves a truncated file, and an existing
+file is replaced only by a complete new one.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import os
+import tempfile
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import xarray as xr
+
+from davinci_fluids.simulation.results import PLUG_COLUMNS
+
+
+def atomic_write(path: Path, write: Callable[[Path], None]) -> None:
+    """Call ``write(tmp_path)`` and move the result onto ``path`` in one step."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    # keep the real suffix last: writers such as matplotlib pick the format from it
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=f".tmp{path.suffix}", dir=path.parent)
+    os.close(fd)
+    tmp_path = Path(tmp)
+    try:
+        write(tmp_path)
+        # mkstemp creates 0600 files; give the result the usual permissions under the umask
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp_path, 0o666 & ~umask)
+        os.replace(tmp_path, path)
+    finally:
+        if tmp_path.exists():
+            tmp_path.unlink()
+
+
+def atomic_write_text(path: Path, text: str) -> None:
+    atomic_write(path, lambda p: p.write_text(text, encoding="utf-8"))
+
+
+def write_netcdf(ds: xr.Dataset, path: Path) -> None:
+    """result.nc through xarray's h5netcdf engine (NetCDF-4)."""
+    atomic_write(path, lambda p: ds.to_netcdf(p, engine="h5netcdf"))
+
+
+def plug_table_csv(ds: xr.Dataset) -> str:
+    """The plug records as CSV text, one row per plug per saved time."""
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    writer.writerow(PLUG_COLUMNS)
+    columns = [ds[f"plug_{c}"].values for c in PLUG_COLUMNS]
+    for row in zip(*columns, strict=True):
+        writer.writerow([_fmt(v) for v in row])
+    return buf.getvalue()
+
+
+def _fmt(v: Any) -> str:
+    if isinstance(v, np.integer | int):
+        return str(int(v))
+    v = float(v)
+    return "" if np.isnan(v) else repr(v)
+
+
+def write_outputs(
+    ds: xr.Dataset, out_dir: str | os.PathLike, summary: dict[str, Any], *, figures: bool = True
+) -> list[Path]:
+    """Write all products of a run into ``out_dir``; returns the paths written."""
+    out = Path(out_dir)
+    written = []
+    write_netcdf(ds, out / "result.nc")
+    written.append(out / "result.nc")
+    atomic_write_text(out / "plugs.csv", plug_table_csv(ds))
+    written.append(out / "plugs.csv")
+    atomic_write_text(out / "summary.json", json.dumps(summary, indent=2, allow_nan=False) + "\n")
+    written.append(out / "summary.json")
+    if figures:
+        from davinci_fluids.plotting.channel import plot_growth, plot_profiles
+
+        atomic_write(out / "profiles.png", lambda p: plot_profiles(ds, p))
+        atomic_write(out / "plug_growth.png", lambda p: plot_growth(ds, summary["plugs"], p))
+        written += [out / "profiles.png", out / "plug_growth.png"]
+    return written
