@@ -18,8 +18,9 @@ Everything runs in ONE process, on the same arrays, so the timings are comparabl
             PyProximal ``TV(dims=(N,), sigma=lam).prox(w, tau=1)``: prox of tau*sigma*TV,
             so sigma*tau = lam.  Defaults (niter=10, rtol=1e-4).
             Tight variants (skimage eps=1e-8, max_num_iter=2000; PyProximal niter=200,
-            rtol=1e-12) show how far more iterations get.  Neither supports per-face weights (PyProximal's ``wx`` is only applied to its
-            initial dual, so it is not a weighted TV) nor masses.
+            rtol=1e-12) show how far more iterations get.  Neither supports per-face
+            weights (PyProximal's ``wx`` is only applied to its initial dual, so it is not
+            a weighted TV) nor masses.
 
 Columns: median wall time of warm calls (numba compiled beforehand), that time divided by
 ``numpy.cumsum`` of the same array measured in the same run, and the max abs error against
@@ -28,8 +29,8 @@ problem).  A KKT certificate (dual from a cumulative sum) of ours is printed as 
 
 Usage (see benchmarks/README.md)::
 
-    benchmarks/.venv-peers/bin/python benchmarks/bench_prox1d.py            # full, writes RESULTS.md
-    benchmarks/.venv-peers/bin/python benchmarks/bench_prox1d.py --quick    # 1e4,1e5, no write
+    benchmarks/.venv-peers/bin/python benchmarks/bench_prox1d.py          # writes RESULTS.md
+    benchmarks/.venv-peers/bin/python benchmarks/bench_prox1d.py --quick  # 1e4,1e5, no write
 """
 
 from __future__ import annotations
@@ -153,19 +154,22 @@ def make_parabola(n: int) -> dict[str, Case]:
 
 DATASETS = [
     Dataset(
-        "noisy", "(a) noisy: piecewise constant + noise",
+        "noisy",
+        "(a) noisy: piecewise constant + noise",
         "10 random levels in [-1, 1] on equal pieces + N(0, 0.2^2) noise; lam = 1 "
         "(face weights: lam·(1 + 0.5 cos 5πx_f); masses 1 + 0.5 sin 2πx_i)",
         make_noisy,
     ),
     Dataset(
-        "smooth", "(b) smooth, large plugs",
+        "smooth",
+        "(b) smooth, large plugs",
         "w = sin 3πx + 0.3 sin 11πx, x = (i+1/2)/N; lam = 0.01 N (about 2/3 of the cells "
         "in 9 plugs, rest strictly monotone; same face/mass modulations as (a))",
         make_smooth,
     ),
     Dataset(
-        "parabola", "(b') one implicit step of the paper's parabola",
+        "parabola",
+        "(b') one implicit step of the paper's parabola",
         "w = 1 − x², x ∈ [−1, 1], h = 2/N; mass h and lam = 2 l_p³/3 with l_p = 1/2 "
         "(central plug of half-width 1/2 plus two end plugs); unit row: lam/h",
         make_parabola,
@@ -220,19 +224,44 @@ def _pyprox(**kw) -> Callable[[Case], np.ndarray]:
 
 def methods() -> list[Method]:
     return [
-        Method("ours tv1d", "ours", ("unit", "face", "mass+face", "mass"),
-               _ours if tv1d else None, jit=True, exponent=1.0),
+        Method(
+            "ours tv1d",
+            "ours",
+            ("unit", "face", "mass+face", "mass"),
+            _ours if tv1d else None,
+            jit=True,
+            exponent=1.0,
+        ),
         Method("prox-tv tv1_1d / tv1w_1d", "exact", ("unit", "face"), _ptv if ptv else None),
         Method("TVDCondat2013 tvd_2017", "exact", ("unit",), _tvd2017 if tvdc else None),
-        Method("skimage denoise_tv_chambolle (defaults)", "iterative", ("unit",),
-               _skimage() if denoise_tv_chambolle else None, exponent=1.0),
-        Method("skimage denoise_tv_chambolle (eps=1e-8, 2000 it)", "iterative", ("unit",),
-               _skimage(eps=1e-8, max_num_iter=2000) if denoise_tv_chambolle else None,
-               exponent=1.0),
-        Method("pyproximal TV (defaults: niter=10)", "iterative", ("unit",),
-               _pyprox() if pyproximal else None, exponent=1.0),
-        Method("pyproximal TV (niter=200, rtol=1e-12)", "iterative", ("unit",),
-               _pyprox(niter=200, rtol=1e-12) if pyproximal else None, exponent=1.0),
+        Method(
+            "skimage denoise_tv_chambolle (defaults)",
+            "iterative",
+            ("unit",),
+            _skimage() if denoise_tv_chambolle else None,
+            exponent=1.0,
+        ),
+        Method(
+            "skimage denoise_tv_chambolle (eps=1e-8, 2000 it)",
+            "iterative",
+            ("unit",),
+            _skimage(eps=1e-8, max_num_iter=2000) if denoise_tv_chambolle else None,
+            exponent=1.0,
+        ),
+        Method(
+            "pyproximal TV (defaults: niter=10)",
+            "iterative",
+            ("unit",),
+            _pyprox() if pyproximal else None,
+            exponent=1.0,
+        ),
+        Method(
+            "pyproximal TV (niter=200, rtol=1e-12)",
+            "iterative",
+            ("unit",),
+            _pyprox(niter=200, rtol=1e-12) if pyproximal else None,
+            exponent=1.0,
+        ),
     ]
 
 
@@ -409,11 +438,14 @@ def table(rows, cums, sizes) -> str:
         out.append(f"### {ds.title}\n")
         out.append(f"{ds.describe}.\n")
         head = "| weights | solver |" + "".join(
-            f" N={fmt_n(n)} ms | ×cumsum | max err |" for n in sizes)
+            f" N={fmt_n(n)} ms | ×cumsum | max err |" for n in sizes
+        )
         out.append(head)
         out.append("|---|---|" + "---:|---:|---:|" * len(sizes))
-        out.append("| — | numpy.cumsum |" + "".join(
-            f" {fmt_t(cums.get((ds.key, n)))} | 1 | |" for n in sizes))
+        out.append(
+            "| — | numpy.cumsum |"
+            + "".join(f" {fmt_t(cums.get((ds.key, n)))} | 1 | |" for n in sizes)
+        )
         for (dk, _wk, _mn), row in rows.items():
             if dk != ds.key:
                 continue
@@ -445,8 +477,9 @@ def goals(rows, cums, sizes) -> list[tuple[str, bool | None, str]]:
     for ds in ("noisy", "smooth", "parabola"):
         ours = t(ds, "unit", "ours tv1d")
         cs = cums[(ds, big)]
-        peers = {mn: t(ds, "unit", mn) for mn in ("prox-tv tv1_1d / tv1w_1d",
-                                                 "TVDCondat2013 tvd_2017")}
+        peers = {
+            mn: t(ds, "unit", mn) for mn in ("prox-tv tv1_1d / tv1w_1d", "TVDCondat2013 tvd_2017")
+        }
         peers = {k: v for k, v in peers.items() if v is not None}
         if ours is None:
             res.append((f"[{ds}] ours unit weights", None, "ours not available"))
@@ -454,17 +487,31 @@ def goals(rows, cums, sizes) -> list[tuple[str, bool | None, str]]:
         if peers:
             best = min(peers, key=peers.get)
             r = ours / peers[best]
-            res.append((f"[{ds}] 1e6 unit weights: ours within 1.5x of fastest exact peer",
-                        r <= 1.5, f"ours {ours * 1e3:.2f} ms vs {best} {peers[best] * 1e3:.2f} ms"
-                        f" = {r:.2f}x"))
+            res.append(
+                (
+                    f"[{ds}] 1e6 unit weights: ours within 1.5x of fastest exact peer",
+                    r <= 1.5,
+                    f"ours {ours * 1e3:.2f} ms vs {best} {peers[best] * 1e3:.2f} ms = {r:.2f}x",
+                )
+            )
         r = ours / cs
-        res.append((f"[{ds}] 1e6 unit weights: ours <= 8x cumsum", r <= 8.0,
-                    f"{r:.2f}x ({ours * 1e3:.2f} ms vs cumsum {cs * 1e3:.3f} ms)"))
+        res.append(
+            (
+                f"[{ds}] 1e6 unit weights: ours <= 8x cumsum",
+                r <= 8.0,
+                f"{r:.2f}x ({ours * 1e3:.2f} ms vs cumsum {cs * 1e3:.3f} ms)",
+            )
+        )
         mf = t(ds, "mass+face", "ours tv1d")
         if mf is not None:
             r = mf / cs
-            res.append((f"[{ds}] 1e6 mass and face weights: ours <= 12x cumsum", r <= 12.0,
-                        f"{r:.2f}x ({mf * 1e3:.2f} ms)"))
+            res.append(
+                (
+                    f"[{ds}] 1e6 mass and face weights: ours <= 12x cumsum",
+                    r <= 12.0,
+                    f"{r:.2f}x ({mf * 1e3:.2f} ms)",
+                )
+            )
     return res
 
 
@@ -488,19 +535,38 @@ def machine_info() -> str:
 
     ptv_dist = "prox-tv-sdist" if _version("prox-tv-sdist") != "not installed" else "prox-tv"
     obt = os.environ.get("OPENBLAS_CORETYPE")
-    load = os.getloadavg() if hasattr(os, "getloadavg") else ("?",)
     lines = [
         f"- date: {_dt.datetime.now().astimezone().strftime('%Y-%m-%d %H:%M %Z')}",
-        f"- CPU: {cpu}; cores: {os.cpu_count()} (affinity {len(os.sched_getaffinity(0))}); "
-        f"load average at start {load[0]:.2f}",
+        f"- CPU: {cpu}; cores: {os.cpu_count()} (affinity {len(os.sched_getaffinity(0))})",
         f"- Python {platform.python_version()}, numpy {np.__version__}, numba {numba.__version__}",
         f"- peers: {ptv_dist} {_version(ptv_dist)}, TVDCondat2013 {_version('TVDCondat2013')}, "
         f"scikit-image {_version('scikit-image')}, pyproximal {_version('pyproximal')}",
         f"- OPENBLAS_CORETYPE={obt!r} (set on some machines here; no BLAS is involved in "
         "cumsum or in any row, so it does not affect these timings)"
-        if obt else "- OPENBLAS_CORETYPE: not set (it would not matter: no row uses BLAS)",
+        if obt
+        else "- OPENBLAS_CORETYPE: not set (it would not matter: no row uses BLAS)",
     ]
     return "\n".join(lines)
+
+
+def _cpu_snapshot() -> tuple[float, float, float]:
+    """(machine busy CPU seconds, this process's CPU seconds, wall) for a load estimate."""
+    busy = float("nan")
+    try:
+        f = Path("/proc/stat").read_text().splitlines()[0].split()[1:]
+        v = [int(x) for x in f]
+        # user nice system idle iowait irq softirq steal
+        busy = (v[0] + v[1] + v[2] + v[5] + v[6]) / os.sysconf("SC_CLK_TCK")
+    except (OSError, ValueError, IndexError):
+        pass
+    t = os.times()
+    return busy, t.user + t.system, time.perf_counter()
+
+
+def other_load(a: tuple[float, float, float], b: tuple[float, float, float]) -> float:
+    """Average number of cores that OTHER processes kept busy between two snapshots."""
+    wall = b[2] - a[2]
+    return max(0.0, ((b[0] - a[0]) - (b[1] - a[1])) / wall) if wall > 0 else float("nan")
 
 
 def write_section(text: str, path: Path = RESULTS) -> None:
@@ -519,77 +585,107 @@ def write_section(text: str, path: Path = RESULTS) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--sizes", default="1e4,1e5,1e6", help="comma separated N (default %(default)s)")
+    ap.add_argument(
+        "--sizes", default="1e4,1e5,1e6", help="comma separated N (default %(default)s)"
+    )
     ap.add_argument("--quick", action="store_true", help="N = 1e4,1e5 and do not write RESULTS.md")
     ap.add_argument("--no-write", action="store_true", help="do not write RESULTS.md")
     ap.add_argument("--results", type=Path, default=RESULTS, help="file to update")
-    ap.add_argument("--max-call-s", type=float, default=20.0,
-                    help="skip a solver whose predicted single call exceeds this (s)")
-    ap.add_argument("--budget-s", type=float, default=1.5,
-                    help="timing budget per solver and case (s); reps = budget / first call")
+    ap.add_argument(
+        "--max-call-s",
+        type=float,
+        default=20.0,
+        help="skip a solver whose predicted single call exceeds this (s)",
+    )
+    ap.add_argument(
+        "--budget-s",
+        type=float,
+        default=1.5,
+        help="timing budget per solver and case (s); reps = budget / first call",
+    )
     args = ap.parse_args(argv)
     sizes = [10**4, 10**5] if args.quick else [int(float(s)) for s in args.sizes.split(",")]
     if tv1d is None:
-        print(f"NOTE: davinci_fluids.prox.tv1d not importable ({_OURS_ERR}); prox-tv is the "
-              "reference", file=sys.stderr)
+        print(
+            f"NOTE: davinci_fluids.prox.tv1d not importable ({_OURS_ERR}); prox-tv is the "
+            "reference",
+            file=sys.stderr,
+        )
     info = machine_info()
     print(info, flush=True)
     t0 = time.perf_counter()
-    rows, cums, kkts, cross = bench(sizes, args.max_call_s, args.budget_s,
-                                    log=lambda s: print(s, flush=True))
+    snap0 = _cpu_snapshot()
+    rows, cums, kkts, cross = bench(
+        sizes, args.max_call_s, args.budget_s, log=lambda s: print(s, flush=True)
+    )
     wall = time.perf_counter() - t0
+    others = other_load(snap0, _cpu_snapshot())
     md_table = table(rows, cums, sizes)
-    kk = ["| data | weights | " + " | ".join(f"N={fmt_n(n)}" for n in sizes) + " |",
-          "|---|---|" + "---:|" * len(sizes)]
+    kk = [
+        "| data | weights | " + " | ".join(f"N={fmt_n(n)}" for n in sizes) + " |",
+        "|---|---|" + "---:|" * len(sizes),
+    ]
     for ds in DATASETS:
         for wk in ("unit", "face", "mass+face", "mass"):
             vals = [kkts.get((ds.key, wk, n)) for n in sizes]
             if any(v is not None for v in vals):
-                kk.append(f"| {ds.key} | {WEIGHT_LABEL[wk]} | "
-                          + " | ".join(fmt_e(v) for v in vals) + " |")
+                kk.append(
+                    f"| {ds.key} | {WEIGHT_LABEL[wk]} | "
+                    + " | ".join(fmt_e(v) for v in vals)
+                    + " |"
+                )
     gl = goals(rows, cums, sizes)
-    glines = [f"- {'PASS' if ok else ('FAIL' if ok is False else 'n/a ')} {name}: {detail}"
-              for name, ok, detail in gl]
-    text = "\n".join([
-        "Exact weighted 1D TV prox `davinci_fluids.prox.tv1d` against peers, all in one "
-        "process (`benchmarks/bench_prox1d.py`). Times are medians of warm calls in ms "
-        "(numba compiled beforehand); ×cumsum is that time over `numpy.cumsum` of the same "
-        "array in the same run; max err is max |u − u_exact| with u_exact = ours (for ours: "
-        "against prox-tv where it solves the same problem, for the parabola's mass row "
-        "against prox-tv with lam/h). skimage is run as `weight = lam` (exactly the same "
-        "problem in 1D), PyProximal as `TV(sigma=lam).prox(w, tau=1)`; both with their "
-        "default stopping rules unless the row says otherwise. 'skipped' = predicted single "
-        f"call over {args.max_call_s:.0f} s from the previous N assuming O(N²) (these exact "
-        "peers are quadratic on this data).",
-        "",
-        info,
-        f"- benchmark wall time {wall:.0f} s; load average at end {os.getloadavg()[0]:.2f} "
-        "(2-core machine: a load above ~1 means another job shared it)",
-        "",
-        md_table,
-        "### KKT certificate of ours (max violation / max lam)\n",
-        *kk,
-        "",
-        "### Goals\n",
-        *glines,
-        "",
-        "### Notes on the peers\n",
-        "- prox-tv's weighted `tv1w_1d` (taut string) is quadratic on (b): about 0.025 s at "
-        "1e4 and 2.5 s at 1e5, so it is skipped at 1e6; its unweighted default (hybrid taut "
-        "string) and `tvd_2017` stay linear. (prox-tv's `condat` and `linearizedtautstring` "
-        "methods and TVDCondat2013's `tvd_2013` are also quadratic on (b): ~3 s at 1e5; not "
-        "rows here.)",
-        "- The iterative peers barely move from w when lam is large (b, b'): their duals must "
-        "grow to |p| = lam in steps of O(|∇w|), so even 2000 Chambolle iterations or 200 "
-        "FISTA iterations leave errors of the size of the plug depth. On (a) they converge "
-        "slowly (1e-2 after 200–2000 iterations).",
-    ])
+    glines = [
+        f"- {'PASS' if ok else ('FAIL' if ok is False else 'n/a ')} {name}: {detail}"
+        for name, ok, detail in gl
+    ]
+    text = "\n".join(
+        [
+            "Exact weighted 1D TV prox `davinci_fluids.prox.tv1d` against peers, all in one "
+            "process (`benchmarks/bench_prox1d.py`). Times are medians of warm calls in ms "
+            "(numba compiled beforehand); ×cumsum is that time over `numpy.cumsum` of the same "
+            "array in the same run; max err is max |u − u_exact| with u_exact = ours (for ours: "
+            "against prox-tv where it solves the same problem, for the parabola's mass row "
+            "against prox-tv with lam/h). skimage is run as `weight = lam` (exactly the same "
+            "problem in 1D), PyProximal as `TV(sigma=lam).prox(w, tau=1)`; both with their "
+            "default stopping rules unless the row says otherwise. 'skipped' = predicted single "
+            f"call over {args.max_call_s:.0f} s from the previous N assuming O(N²) (these exact "
+            "peers are quadratic on this data).",
+            "",
+            info,
+            f"- benchmark wall time {wall:.0f} s; other processes kept {others:.2f} cores busy "
+            f"on average during it (of {os.cpu_count()}; the timings assume ~0)",
+            "",
+            md_table,
+            "### KKT certificate of ours (max violation / max lam)\n",
+            *kk,
+            "",
+            "### Goals\n",
+            *glines,
+            "",
+            "### Notes on the peers\n",
+            "- prox-tv's weighted `tv1w_1d` (taut string) is quadratic on (b): about 0.025 s at "
+            "1e4 and 2.5 s at 1e5, so it is skipped at 1e6; its unweighted default (hybrid taut "
+            "string) and `tvd_2017` stay linear. (prox-tv's `condat` and `linearizedtautstring` "
+            "methods and TVDCondat2013's `tvd_2013` are also quadratic on (b): ~3 s at 1e5; not "
+            "rows here.)",
+            "- The iterative peers barely move from w when lam is large (b, b'): their duals must "
+            "grow to |p| = lam in steps of O(|∇w|), so even 2000 Chambolle iterations or 200 "
+            "FISTA iterations leave errors of the size of the plug depth. On (a) they converge "
+            "slowly (1e-2 after 200–2000 iterations).",
+        ]
+    )
     print()
     print(md_table)
     print("\n".join(kk))
     print()
     print("\n".join(glines))
-    print(f"\nwall time {wall:.0f} s")
+    print(f"\nwall time {wall:.0f} s; other processes' load {others:.2f} cores")
+    if others > 0.2:
+        print(
+            "WARNING: other jobs were using the CPU during the run; timings are suspect",
+            file=sys.stderr,
+        )
     if not (args.quick or args.no_write):
         write_section(text, args.results)
         print(f"wrote section '{SECTION}' of {args.results}")

@@ -85,6 +85,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy.optimize import brentq, minimize_scalar
 
 from davinci_fluids.errors import ConfigError, SimulationError
@@ -340,7 +341,7 @@ class _Plug:
     id: int
     first: int
     last: int
-    rate: float  # Q(t) = rate·t, the momentum deficit [Pa s = kg m⁻¹ s⁻¹·m]
+    rate: float  # dD/dt [Pa]: the momentum deficit is Q(t) = rate·t [kg m⁻¹ s⁻¹]
     inner: float  # Σ s (c(m_{j+1}) − c(m_j)) over the swallowed seeds [Pa]
     whole: bool = False
     contact: float = math.nan
@@ -553,8 +554,10 @@ class _Tracker:
             pts = pts[pts < f.b]
         keep = np.ones(xs.size, dtype=bool)
         if pts.size:
-            near = np.abs(xs[:, None] - pts[None, :]).min(axis=1) < 1e-6 * self.h
-            keep &= ~near
+            # Drop grid nodes that (nearly) coincide with a seed point: the seed point wins.
+            j = np.clip(np.searchsorted(xs, pts), 1, xs.size - 1)
+            for idx in (j - 1, j):
+                keep[idx[np.abs(xs[idx] - pts) < 1e-6 * self.h]] = False
             keep[0] = keep[-1] = True  # a and b stay nodes
         nodes = np.unique(np.concatenate([xs[keep], pts]))
         self.nodes = nodes
@@ -1272,7 +1275,12 @@ def _check_supported(forcing: Forcing, channel: Channel) -> None:
             )
 
 
-def _check_times(times) -> np.ndarray:
+def check_supported(material: DaVinciMaterial, forcing: Forcing, channel: Channel) -> None:
+    """Refuse, before any run, what front tracking cannot do (names the grid solver)."""
+    _check_supported(forcing, channel)
+
+
+def _check_times(times: ArrayLike) -> np.ndarray:
     t = np.atleast_1d(np.asarray(times, dtype=float)).ravel()
     if t.size == 0:
         raise ConfigError("run.times", "need at least one output time")
@@ -1288,7 +1296,7 @@ def solve_fronts(
     forcing: Forcing,
     channel: Channel,
     initial: Profile,
-    times,
+    times: ArrayLike,
     *,
     event_tolerance: float = 1e-10,
 ) -> FrontSolution:
