@@ -392,8 +392,10 @@ def bench(sizes: list[int], max_call_s: float, budget_s: float, log=print):
                         kkts[(ds.key, wk, n)] = kkt_residual(case, u)
                     elif ref is not None:
                         cell.err = float(np.max(np.abs(u - ref)))
-                if ours is not None and exact_peer is not None:
-                    cross[(ds.key, wk, n)] = float(np.max(np.abs(ours - exact_peer)))
+                # round-off floor: how far two independent exact peers are apart
+                tvd = results.get("TVDCondat2013 tvd_2017")
+                if exact_peer is not None and tvd is not None:
+                    cross[(ds.key, wk, n)] = float(np.max(np.abs(exact_peer - tvd)))
             cs += timed(lambda w=w: np.cumsum(w), max_reps(n) * 3)
             cums[(ds.key, n)] = float(np.median(cs))
     return rows, cums, kkts, cross
@@ -417,7 +419,10 @@ def fmt_t(t: float | None) -> str:
     if t is None:
         return "—"
     ms = t * 1e3
-    return f"{ms:.3g}" if ms < 100 else f"{ms:.0f}"
+    for limit, digits in ((1, 3), (10, 2), (100, 1)):
+        if ms < limit:
+            return f"{ms:.{digits}f}"
+    return f"{ms:.0f}"
 
 
 def fmt_e(e: float | None) -> str:
@@ -634,6 +639,14 @@ def main(argv: list[str] | None = None) -> int:
                     + " | ".join(fmt_e(v) for v in vals)
                     + " |"
                 )
+    for ds in DATASETS:
+        vals = [cross.get((ds.key, "unit", n)) for n in sizes]
+        if any(v is not None for v in vals):
+            kk.append(
+                f"| {ds.key} | unit: max abs(prox-tv − tvd_2017), the round-off floor | "
+                + " | ".join(fmt_e(v) for v in vals)
+                + " |"
+            )
     gl = goals(rows, cums, sizes)
     glines = [
         f"- {'PASS' if ok else ('FAIL' if ok is False else 'n/a ')} {name}: {detail}"
@@ -648,16 +661,16 @@ def main(argv: list[str] | None = None) -> int:
             "against prox-tv where it solves the same problem, for the parabola's mass row "
             "against prox-tv with lam/h). skimage is run as `weight = lam` (exactly the same "
             "problem in 1D), PyProximal as `TV(sigma=lam).prox(w, tau=1)`; both with their "
-            "default stopping rules unless the row says otherwise. 'skipped' = predicted single "
-            f"call over {args.max_call_s:.0f} s from the previous N assuming O(N²) (these exact "
-            "peers are quadratic on this data).",
+            "default stopping rules unless the row says otherwise. 'skipped' = a single call "
+            f"predicted over {args.max_call_s:.0f} s from the previous N (as O(N²) for exact "
+            "peers, O(N) for iterative ones).",
             "",
             info,
             f"- benchmark wall time {wall:.0f} s; other processes kept {others:.2f} cores busy "
             f"on average during it (of {os.cpu_count()}; the timings assume ~0)",
             "",
             md_table,
-            "### KKT certificate of ours (max violation / max lam)\n",
+            "### KKT certificate of ours (max violation / max lam), and the peers' spread\n",
             *kk,
             "",
             "### Goals\n",

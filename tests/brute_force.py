@@ -51,7 +51,7 @@ def brute_force_tv1d(w, m, face, left=None, right=None, periodic=None):
         def node(i):
             return i if i >= 0 else n + (-i - 1)
 
-        def find(a):
+        def find(a, parent=parent):
             while parent[a] != a:
                 parent[a] = parent[parent[a]]
                 a = parent[a]
@@ -74,7 +74,9 @@ def brute_force_tv1d(w, m, face, left=None, right=None, periodic=None):
         u = np.empty(n)
         ok = True
         for r, cells in roots.items():
-            wall_vals = [fixed[-1 - k] for k in range(2) if find(n + k) == r and fixed[-1 - k] is not None]
+            wall_vals = [
+                fixed[-1 - k] for k in range(2) if find(n + k) == r and fixed[-1 - k] is not None
+            ]
             if wall_vals:
                 if len(wall_vals) == 2 and wall_vals[0] != wall_vals[1]:
                     ok = False

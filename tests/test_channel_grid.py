@@ -30,7 +30,10 @@ def config(**sections):
 
 def plug_table(ds, pid):
     sel = (ds.plug_plug_id.values == pid) & (ds.plug_time.values > 0)
-    return {c: ds[f"plug_{c}"].values[sel] for c in ("time", "left", "right", "width", "velocity", "acceleration", "at_wall")}
+    return {
+        c: ds[f"plug_{c}"].values[sel]
+        for c in ("time", "left", "right", "width", "velocity", "acceleration", "at_wall")
+    }
 
 
 def central_plug(ds):
@@ -61,7 +64,9 @@ def test_parabolic_plug_position_velocity_and_acceleration():
 
 def test_power_law_maximum():
     """v0 = U − c|x|^4: l^5 = 5γσt/(4ρc) (THEORY §4.3)."""
-    ds = run(config(initial={"velocity": "1 - 8*x**4"}, forcing={"gravity": 0.0}, run={"t_end": 0.02}))
+    ds = run(
+        config(initial={"velocity": "1 - 8*x**4"}, forcing={"gravity": 0.0}, run={"t_end": 0.02})
+    )
     p = central_plug(ds)
     l_exact = analytic.power_law_half_width(
         p["time"], exponent=4, coefficient=8.0, friction=0.5, normal_stress=1.0, density=1.0
@@ -76,15 +81,25 @@ def test_monotone_profile_keeps_its_shape():
     x = ds.x.values
     inner = np.abs(x) < 0.7
     for j, t in enumerate(ds.time.values):
-        np.testing.assert_allclose(ds.velocity.values[j][inner], (x + 0.3 * np.sin(x))[inner] + 9.81 * t, atol=1e-12)
+        np.testing.assert_allclose(
+            ds.velocity.values[j][inner], (x + 0.3 * np.sin(x))[inner] + 9.81 * t, atol=1e-12
+        )
 
 
 def test_free_end_plug_grows_as_square_root():
     """A linear profile at a free end: w² = 2γσt/(ρ|s|), exact for a linear profile."""
-    ds = run(config(initial={"velocity": "2*x"}, geometry={"x": [0.0, 1.0], "cells": 2000}, run={"t_end": 0.02}))
+    ds = run(
+        config(
+            initial={"velocity": "2*x"},
+            geometry={"x": [0.0, 1.0], "cells": 2000},
+            run={"t_end": 0.02},
+        )
+    )
     left = plug_table(ds, 0)
     assert np.all(left["at_wall"] == 1) and np.allclose(left["left"], 0.0)
-    w_exact = analytic.free_end_plug_width(left["time"], slope=2.0, friction=0.5, normal_stress=1.0, density=1.0)
+    w_exact = analytic.free_end_plug_width(
+        left["time"], slope=2.0, friction=0.5, normal_stress=1.0, density=1.0
+    )
     assert np.max(np.abs(left["width"] / w_exact - 1)) < 5e-3
 
 
@@ -142,7 +157,9 @@ def test_moving_wall_drags_the_fluid(internal_friction):
     else:
         np.testing.assert_allclose(v[1:, 0], 0.3, atol=1e-15)
         bulk = np.minimum(0.3, 0.5 * t / (1.0 - 1.0 / cells))
-        np.testing.assert_allclose(v[:, 1:], np.repeat(bulk[:, None], cells - 1, axis=1), atol=1e-13)
+        np.testing.assert_allclose(
+            v[:, 1:], np.repeat(bulk[:, None], cells - 1, axis=1), atol=1e-13
+        )
 
 
 BUDGET_CASES = {
@@ -162,12 +179,22 @@ BUDGET_CASES = {
 
 @pytest.mark.parametrize("case", BUDGET_CASES)
 def test_momentum_and_energy_budgets_close_to_round_off(case):
-    ds = run(config(geometry={"cells": 500}, run={"t_end": 0.2, "dt": 1e-3, "snapshots": 21}, **BUDGET_CASES[case]))
+    ds = run(
+        config(
+            geometry={"cells": 500},
+            run={"t_end": 0.2, "dt": 1e-3, "snapshots": 21},
+            **BUDGET_CASES[case],
+        )
+    )
     b = {k: ds[k].values for k in BUDGET_VARIABLES}
     scale_p = np.max(np.abs(b["momentum"])) + np.max(np.abs(b["impulse_forcing"])) + 1.0
     dp = b["momentum"] - b["momentum"][0] - b["impulse_forcing"] - b["impulse_walls"]
     assert np.max(np.abs(dp)) < 1e-12 * scale_p
-    scale_e = np.max(b["kinetic_energy"]) + np.max(np.abs(b["work_forcing"])) + np.max(b["dissipation_friction"])
+    scale_e = (
+        np.max(b["kinetic_energy"])
+        + np.max(np.abs(b["work_forcing"]))
+        + np.max(b["dissipation_friction"])
+    )
     de = (
         b["kinetic_energy"] - b["kinetic_energy"][0] - b["work_forcing"] - b["work_walls"]
         + b["dissipation_friction"] + b["dissipation_numerical"]
@@ -191,7 +218,10 @@ def test_dissipation_equals_capacity_times_jumps():
     res = solver.step(v, 0.0, dt)
     jumps = np.diff(res.velocity)
     by_flux = np.sum(res.flux[1:-1] * jumps) + res.flux[0] * (res.velocity[0] - 0.3)
-    by_law = dt * (np.sum(solver.capacity[1:-1] * np.abs(jumps)) + solver.capacity[0] * abs(res.velocity[0] - 0.3))
+    by_law = dt * (
+        np.sum(solver.capacity[1:-1] * np.abs(jumps))
+        + solver.capacity[0] * abs(res.velocity[0] - 0.3)
+    )
     np.testing.assert_allclose(by_flux, by_law, rtol=1e-12)
     assert np.all(np.abs(res.flux[1:-1]) <= dt * solver.capacity[1:-1] * (1 + 1e-12) + 1e-15)
 

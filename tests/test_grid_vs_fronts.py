@@ -40,12 +40,18 @@ def test_parabolic_case_front_tracking_matches_plug_position():
     sel = (ds.plug_at_wall.values == 0) & (ds.plug_time.values > 0)
     t = ds.plug_time.values[sel]
     kw = dict(friction=0.5, normal_stress=1.0, density=1.0, alpha=0.5, x0=0.5)
-    np.testing.assert_allclose(ds.plug_width.values[sel] / 2, analytic.parabolic_half_width(t, **kw), rtol=5e-3)
     np.testing.assert_allclose(
-        ds.plug_velocity.values[sel], analytic.parabolic_plug_velocity(t, U=1.0, gravity=9.81, **kw), rtol=5e-3
+        ds.plug_width.values[sel] / 2, analytic.parabolic_half_width(t, **kw), rtol=5e-3
     )
     np.testing.assert_allclose(
-        ds.plug_acceleration.values[sel], analytic.parabolic_plug_acceleration(t, gravity=9.81, **kw), rtol=5e-3
+        ds.plug_velocity.values[sel],
+        analytic.parabolic_plug_velocity(t, U=1.0, gravity=9.81, **kw),
+        rtol=5e-3,
+    )
+    np.testing.assert_allclose(
+        ds.plug_acceleration.values[sel],
+        analytic.parabolic_plug_acceleration(t, gravity=9.81, **kw),
+        rtol=5e-3,
     )
 
 
@@ -58,7 +64,9 @@ def test_several_extrema_merging_grid_converges_to_fronts():
         cfg = with_(MULTI, geometry={"cells": n})
         grid = run(cfg)
         fronts = run(with_(cfg, run={"method": "fronts"}))
-        errors.append(float(np.max(np.mean(np.abs(grid.velocity.values - fronts.velocity.values), axis=1))))
+        errors.append(
+            float(np.max(np.mean(np.abs(grid.velocity.values - fronts.velocity.values), axis=1)))
+        )
         merges_fronts = [e for e in json.loads(fronts.attrs["events"]) if e[1] == "merge"]
     errors = np.array(errors)
     order = -np.polyfit(np.log(cells), np.log(errors), 1)[0]

@@ -42,9 +42,10 @@ def test_kernel_twin_and_brute_force_agree(mode):
         # the minimiser is unique (strictly convex), so all three must coincide
         np.testing.assert_allclose(u, u_brute, atol=1e-12, rtol=0)
         np.testing.assert_allclose(u, u_twin, atol=1e-13, rtol=0)
-        assert objective(u, w, m, face, left, right, per) <= objective(
-            u_brute, w, m, face, left, right, per
-        ) + 1e-13
+        assert (
+            objective(u, w, m, face, left, right, per)
+            <= objective(u_brute, w, m, face, left, right, per) + 1e-13
+        )
 
 
 @pytest.mark.parametrize("mode", MODES)

@@ -5,7 +5,6 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import xarray as xr
 
 from davinci_fluids._version import __version__
@@ -27,7 +26,9 @@ def _wall(cfg, side: str) -> Wall:
 def build_model(config: Config) -> tuple[DaVinciMaterial, Forcing, Channel]:
     """The model and domain objects a config describes (validated on construction)."""
     m = config.material
-    material = DaVinciMaterial(density=m.density, normal_stress=m.normal_stress, friction=m.friction)
+    material = DaVinciMaterial(
+        density=m.density, normal_stress=m.normal_stress, friction=m.friction
+    )
     forcing = Forcing(gravity=config.forcing.gravity, body_force=config.forcing.body_force)
     left, right = config.walls.resolved()
     a, b = config.geometry.x
@@ -44,7 +45,9 @@ def build_model(config: Config) -> tuple[DaVinciMaterial, Forcing, Channel]:
 
 
 def build_simulation(
-    config: Config | dict[str, Any], *, checkpoint_dir: str | Path | None = None,
+    config: Config | dict[str, Any],
+    *,
+    checkpoint_dir: str | Path | None = None,
     progress: bool | None = None,
 ) -> Simulation | FrontTrackingSimulation:
     """A ready-to-run simulation from a config (a :class:`Config` or a dict as in TOML)."""  # fmt: skip
@@ -73,7 +76,10 @@ def summarize(ds: xr.Dataset, config: Config) -> dict[str, Any]:
     """summary.json: growth-law fits per plug, with the analytic values where they exist."""
     material, _, channel = build_model(config)
     rows = [
-        {c: ds[f"plug_{c}"].values[i].item() for c in ("time", "plug_id", "left", "right", "width", "cells", "at_wall")}
+        {
+            c: ds[f"plug_{c}"].values[i].item()
+            for c in ("time", "plug_id", "left", "right", "width", "cells", "at_wall")
+        }
         for i in range(ds.sizes.get("plug_record", 0))
     ]
     import json

@@ -21,14 +21,19 @@ CONFIG_NAME = "config.toml"
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="davinci", description="Simulate da Vinci fluids (dense granular flow with Coulomb friction).")
+    p = argparse.ArgumentParser(
+        prog="davinci",
+        description="Simulate da Vinci fluids (dense granular flow with Coulomb friction).",
+    )
     p.add_argument("--version", action="version", version=f"davinci-fluids {__version__}")
     sub = p.add_subparsers(dest="command", required=True)
     r = sub.add_parser("run", help="run a config (default: the paper's example)")
     r.add_argument("config", nargs="?", help="TOML config; omitted: the built-in paper example")
     r.add_argument("--out", help="output directory (default: [output] dir of the config)")
     r.add_argument("--resume", metavar="DIR", help="continue the interrupted run in DIR")
-    r.add_argument("--overwrite", action="store_true", help="start afresh over an unfinished run's checkpoint")
+    r.add_argument(
+        "--overwrite", action="store_true", help="start afresh over an unfinished run's checkpoint"
+    )
     r.add_argument("--quiet", action="store_true", help="no progress bar or summary")
     v = sub.add_parser("validate", help="check a config without running it")
     v.add_argument("config")
@@ -54,7 +59,9 @@ def _validate(args) -> int:
 
     config = _load(args.config)
     build_simulation(config)  # builds every object: profiles evaluated, solver checks
-    print(f"{args.config}: valid ({config.geometry.cells} cells, method {config.run.method}, t_end {config.run.t_end:g} s)")
+    print(
+        f"{args.config}: valid ({config.geometry.cells} cells, method {config.run.method}, t_end {config.run.t_end:g} s)"
+    )
     return 0
 
 
@@ -68,7 +75,9 @@ def _run(args) -> int:
     if args.resume:
         out = Path(args.resume)
         if args.config:
-            raise ConfigError("--resume", "takes the config from DIR/config.toml; do not pass CONFIG too")
+            raise ConfigError(
+                "--resume", "takes the config from DIR/config.toml; do not pass CONFIG too"
+            )
         config = load_config(out / CONFIG_NAME)
         resume_state = load_checkpoint(out)
         if resume_state.status == "complete":
@@ -80,7 +89,8 @@ def _run(args) -> int:
     sim = build_simulation(config, checkpoint_dir=out, progress=False if args.quiet else None)
     if resume_state is None and (out / CHECKPOINT_NAME).exists() and not args.overwrite:
         raise ConfigError(
-            "--out", f"{out} holds an unfinished run's checkpoint; continue it with --resume {out} or pass --overwrite"
+            "--out",
+            f"{out} holds an unfinished run's checkpoint; continue it with --resume {out} or pass --overwrite",
         )
     if sim.__class__.__name__ == "FrontTrackingSimulation" and resume_state is not None:
         raise ConfigError("--resume", "front-tracking runs have no checkpoints; run again")
@@ -99,10 +109,16 @@ def _run(args) -> int:
     elapsed = time.perf_counter() - started
     status = ds.attrs.get("status", "complete")
     if failure is not None:
-        print(f"davinci: error: {failure}; outputs up to t = {float(ds.time[-1]):.6g} s in {out}", file=sys.stderr)
+        print(
+            f"davinci: error: {failure}; outputs up to t = {float(ds.time[-1]):.6g} s in {out}",
+            file=sys.stderr,
+        )
         return 1
     if status == "interrupted":
-        print(f"davinci: interrupted at t = {float(ds.time[-1]):.6g} s; snapshots so far in {out}; continue with: davinci run --resume {out}", file=sys.stderr)
+        print(
+            f"davinci: interrupted at t = {float(ds.time[-1]):.6g} s; snapshots so far in {out}; continue with: davinci run --resume {out}",
+            file=sys.stderr,
+        )
         return 130
     (out / CHECKPOINT_NAME).unlink(missing_ok=True)
     if not args.quiet:
@@ -114,7 +130,9 @@ def _print_summary(ds, out: Path, elapsed: float) -> None:
     import json
 
     summary = json.loads((out / "summary.json").read_text())
-    print(f"davinci: {ds.attrs.get('method')} run to t = {float(ds.time[-1]):.6g} s in {elapsed:.1f} s -> {out}/")
+    print(
+        f"davinci: {ds.attrs.get('method')} run to t = {float(ds.time[-1]):.6g} s in {elapsed:.1f} s -> {out}/"
+    )
     for p in summary["plugs"]:
         line = f"  plug {p['plug_id']} ({p['kind']}): {p['size']} ~ {p['fit_prefactor']:.4g} t^{p['fit_exponent']:.4f}"
         if p["analytic_prefactor"] is not None:

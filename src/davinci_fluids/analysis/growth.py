@@ -108,7 +108,11 @@ def fit_growth(
             # a curvature below round-off of the difference formula means a degenerate extremum
             scale = max(abs(float(initial(np.array([origin]))[0])), 1.0)
             degenerate = c2 * h**2 < 1e-9 * scale
-            analytic = (None, None) if degenerate else (1.0 / 3.0, float(np.cbrt(3 * tr / (2 * rho * c2))))
+            analytic = (
+                (None, None)
+                if degenerate
+                else (1.0 / 3.0, float(np.cbrt(3 * tr / (2 * rho * c2))))
+            )
         slope, intercept = np.polyfit(np.log(t), np.log(size), 1)
         results.append(
             {

@@ -34,7 +34,9 @@ class PlugRun:
     stop: int
 
 
-def find_plugs(velocity: np.ndarray, *, periodic: bool = False, tol: float | None = None) -> list[PlugRun]:
+def find_plugs(
+    velocity: np.ndarray, *, periodic: bool = False, tol: float | None = None
+) -> list[PlugRun]:
     """Maximal runs of ≥ 2 cells whose neighbouring velocities differ by at most ``tol``.
 
     For a periodic channel a run may cross the seam; it is then reported with ``stop > N``

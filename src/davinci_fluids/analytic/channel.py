@@ -25,8 +25,13 @@ def monotone_profile(v0: np.ndarray, t: float | np.ndarray, gravity: float) -> n
 
 
 def parabolic_half_width(
-    t: float | np.ndarray, *, friction: float, normal_stress: float, density: float,
-    alpha: float, x0: float,
+    t: float | np.ndarray,
+    *,
+    friction: float,
+    normal_stress: float,
+    density: float,
+    alpha: float,
+    x0: float,
 ) -> np.ndarray:
     """Plug half-width around a parabolic maximum, (PlugPosition) read with α (THEORY §2.4).
 
@@ -39,8 +44,15 @@ def parabolic_half_width(
 
 
 def parabolic_plug_velocity(
-    t: float | np.ndarray, *, U: float, gravity: float, friction: float, normal_stress: float,
-    density: float, alpha: float, x0: float,
+    t: float | np.ndarray,
+    *,
+    U: float,
+    gravity: float,
+    friction: float,
+    normal_stress: float,
+    density: float,
+    alpha: float,
+    x0: float,
 ) -> np.ndarray:
     """Plug velocity v_p = U + g t − α (l_p/x₀)², from continuity with (ParaProfileT)."""  # fmt: skip
     lp = parabolic_half_width(
@@ -50,8 +62,14 @@ def parabolic_plug_velocity(
 
 
 def parabolic_plug_acceleration(
-    t: float | np.ndarray, *, gravity: float, friction: float, normal_stress: float,
-    density: float, alpha: float, x0: float,
+    t: float | np.ndarray,
+    *,
+    gravity: float,
+    friction: float,
+    normal_stress: float,
+    density: float,
+    alpha: float,
+    x0: float,
 ) -> np.ndarray:
     """Plug acceleration ∂ₜv_p = g − γσ_xx/(ρ l_p), (PlugAccel)."""  # fmt: skip
     lp = parabolic_half_width(
@@ -61,8 +79,16 @@ def parabolic_plug_acceleration(
 
 
 def parabolic_profile(
-    x: np.ndarray, t: float, *, U: float, gravity: float, friction: float, normal_stress: float,
-    density: float, alpha: float, x0: float,
+    x: np.ndarray,
+    t: float,
+    *,
+    U: float,
+    gravity: float,
+    friction: float,
+    normal_stress: float,
+    density: float,
+    alpha: float,
+    x0: float,
 ) -> np.ndarray:
     """The full profile (ParaProfileT): v₀ + g t outside the plug, v_p inside |x| < l_p."""  # fmt: skip
     x = np.asarray(x, dtype=float)
@@ -74,8 +100,13 @@ def parabolic_profile(
 
 
 def power_law_half_width(
-    t: float | np.ndarray, *, exponent: float, coefficient: float, friction: float,
-    normal_stress: float, density: float,
+    t: float | np.ndarray,
+    *,
+    exponent: float,
+    coefficient: float,
+    friction: float,
+    normal_stress: float,
+    density: float,
 ) -> np.ndarray:
     """Half-width around a maximum v₀ ≈ U − c|x|^m (THEORY §4.3).
 
@@ -85,7 +116,9 @@ def power_law_half_width(
     """  # fmt: skip
     m = exponent
     t = np.asarray(t, dtype=float)
-    return ((m + 1.0) * friction * normal_stress * t / (m * density * coefficient)) ** (1.0 / (m + 1.0))
+    return ((m + 1.0) * friction * normal_stress * t / (m * density * coefficient)) ** (
+        1.0 / (m + 1.0)
+    )
 
 
 def free_end_plug_width(

@@ -41,7 +41,9 @@ class Wall:
     def __post_init__(self) -> None:
         key = f"walls.{self.side}"
         if self.type not in WALL_TYPES:
-            raise ConfigError(f"{key}.type", f"must be one of {', '.join(WALL_TYPES)}, got {self.type!r}")
+            raise ConfigError(
+                f"{key}.type", f"must be one of {', '.join(WALL_TYPES)}, got {self.type!r}"
+            )
         if not np.isfinite(self.friction) or self.friction < 0:
             raise ConfigError(f"{key}.friction", f"must be finite and >= 0, got {self.friction}")
         object.__setattr__(self, "velocity", as_profile(self.velocity, ("t",), f"{key}.velocity"))
@@ -78,9 +80,13 @@ class Channel:
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.a) and np.isfinite(self.b)) or self.b <= self.a:
-            raise ConfigError("geometry.x", f"must be [a, b] with finite a < b, got [{self.a}, {self.b}]")
+            raise ConfigError(
+                "geometry.x", f"must be [a, b] with finite a < b, got [{self.a}, {self.b}]"
+            )
         if int(self.cells) != self.cells or self.cells < MIN_CELLS:
-            raise ConfigError("geometry.cells", f"must be an integer >= {MIN_CELLS}, got {self.cells}")
+            raise ConfigError(
+                "geometry.cells", f"must be an integer >= {MIN_CELLS}, got {self.cells}"
+            )
         if (self.left.type == "periodic") != (self.right.type == "periodic"):
             raise ConfigError("walls", "periodic ends must be set on both walls, or on neither")
 

@@ -11,7 +11,14 @@ import tomllib
 from pathlib import Path
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
 
 from davinci_fluids.errors import ConfigError
 
@@ -121,14 +128,20 @@ def _allowed_keys(model: type[BaseModel], loc: tuple) -> list[str]:
         if field is None:
             return []
         annotation = field.annotation
-        candidates = [a for a in getattr(annotation, "__args__", (annotation,)) if isinstance(a, type)]
+        candidates = [
+            a for a in getattr(annotation, "__args__", (annotation,)) if isinstance(a, type)
+        ]
         current = next((a for a in candidates if issubclass(a, BaseModel)), None)
     return sorted(current.model_fields) if current is not None else []
 
 
 def _config_error(exc: ValidationError) -> ConfigError:
     err = exc.errors()[0]
-    loc = tuple(p for p in err["loc"] if not (isinstance(p, str) and p.startswith(("function-", "literal"))))
+    loc = tuple(
+        p
+        for p in err["loc"]
+        if not (isinstance(p, str) and p.startswith(("function-", "literal")))
+    )
     key = ".".join(str(p) for p in loc)
     kind = err["type"]
     if kind == "extra_forbidden":

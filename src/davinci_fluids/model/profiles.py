@@ -80,7 +80,9 @@ class Expression:
         try:
             tree = ast.parse(self.text.strip(), mode="eval")
         except SyntaxError as exc:
-            raise ConfigError(self.key, f"cannot parse expression {self.text!r} ({exc.msg})")
+            raise ConfigError(
+                self.key, f"cannot parse expression {self.text!r} ({exc.msg})"
+            ) from None
         allowed_names = set(self.variables) | set(CONSTANTS) | ALLOWED_FUNCTIONS
         for node in ast.walk(tree):
             if not isinstance(node, _ALLOWED_NODES):
@@ -182,8 +184,7 @@ class Profile:
         if not np.all(np.isfinite(out)):
             bad = int(np.flatnonzero(~np.isfinite(out.ravel()))[0])
             where = ", ".join(
-                f"{v}={np.broadcast_to(values[v], shape).ravel()[bad]:.6g}"
-                for v in self.variables
+                f"{v}={np.broadcast_to(values[v], shape).ravel()[bad]:.6g}" for v in self.variables
             )
             raise ConfigError(self.key, f"{self.spec!r} is not finite at {where}")
         return out

@@ -16,7 +16,9 @@ import xarray as xr  # noqa: E402
 def plot_profiles(ds: xr.Dataset, path: str | Path, max_curves: int = 6) -> None:
     """Velocity snapshots with plug regions shaded (after the paper's Fig. 1c)."""
     times = ds.time.values
-    pick = np.unique(np.linspace(0, times.size - 1, min(max_curves, times.size)).round().astype(int))
+    pick = np.unique(
+        np.linspace(0, times.size - 1, min(max_curves, times.size)).round().astype(int)
+    )
     fig, ax = plt.subplots(figsize=(7.5, 4.5), constrained_layout=True)
     colors = plt.cm.viridis(np.linspace(0, 0.9, pick.size))
     x = ds.x.values
@@ -71,6 +73,7 @@ def plot_growth(ds: xr.Dataset, summary: list[dict], path: str | Path) -> None:
     ax.set_xlabel("t [s]")
     ax.set_ylabel("plug size [m]")
     ax.set_title("Plug growth")
-    ax.legend(fontsize=7, loc="best")
+    if drawn:
+        ax.legend(fontsize=7, loc="best")
     fig.savefig(path, dpi=130)
     plt.close(fig)

@@ -272,7 +272,9 @@ def _funnel(m, w, unit_mass, face, lam, h_left, h_right, p, off_p, q, off_q, X0,
 
 
 @njit(cache=True)
-def taut_string_kernel(m, w, face, lam, h_left, h_right, left_mode, left_value, right_mode, right_value, u):
+def taut_string_kernel(
+    m, w, face, lam, h_left, h_right, left_mode, left_value, right_mode, right_value, u
+):
     """Exact minimiser of the weighted chain TV problem, written into ``u``.
 
     Parameters

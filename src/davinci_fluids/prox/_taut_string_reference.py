@@ -92,7 +92,9 @@ def _funnel(X, lo, hi, start, y_start, end, y_end):
         else:
             while upper:
                 b = upper[-1]
-                xa, ya = (X[upper[-2]], _hi(upper[-2], hi, end, y_end)) if len(upper) > 1 else (ax, ay)
+                xa, ya = (
+                    (X[upper[-2]], _hi(upper[-2], hi, end, y_end)) if len(upper) > 1 else (ax, ay)
+                )
                 if not _cross_is_above(xa, ya, X[b], _hi(b, hi, end, y_end), X[k], up_k):
                     upper.pop()  # b is on or above the segment to the new point: not binding
                 else:
@@ -100,7 +102,9 @@ def _funnel(X, lo, hi, start, y_start, end, y_end):
             upper.append(k)
         # the lower point (X[k], lo_k)
         moved = False
-        while upper and _cross_is_above(ax, ay, X[upper[0]], _hi(upper[0], hi, end, y_end), X[k], lo_k):
+        while upper and _cross_is_above(
+            ax, ay, X[upper[0]], _hi(upper[0], hi, end, y_end), X[k], lo_k
+        ):
             j = upper.pop(0)
             ax, ay = X[j], _hi(j, hi, end, y_end)
             path.append((j, ay))
@@ -110,7 +114,9 @@ def _funnel(X, lo, hi, start, y_start, end, y_end):
         else:
             while lower:
                 b = lower[-1]
-                xa, ya = (X[lower[-2]], _lo(lower[-2], lo, end, y_end)) if len(lower) > 1 else (ax, ay)
+                xa, ya = (
+                    (X[lower[-2]], _lo(lower[-2], lo, end, y_end)) if len(lower) > 1 else (ax, ay)
+                )
                 if not _cross_is_below(xa, ya, X[b], _lo(b, lo, end, y_end), X[k], lo_k):
                     lower.pop()  # b is on or below the segment to the new point: not binding
                 else:
@@ -206,7 +212,7 @@ def taut_string_reference(m, w, h, left_mode, left_value, right_mode, right_valu
         lo2, hi2 = lo.copy(), hi.copy()
         lo2[last[0]] = hi2[last[0]] = last[1]
         kind, k = _scan_from_ray(X, lo2, hi2, left_value, range(0, last[0] + 1))
-        first = (last if kind == "none" else (k, lo2[k] if kind == "lower" else hi2[k]))
+        first = last if kind == "none" else (k, lo2[k] if kind == "lower" else hi2[k])
     elif last is None:
         lo2, hi2 = lo.copy(), hi.copy()
         lo2[first[0]] = hi2[first[0]] = first[1]
@@ -230,7 +236,9 @@ def taut_string_reference(m, w, h, left_mode, left_value, right_mode, right_valu
     return u
 
 
-def reference_chain(m, w, face, lam, h_left, h_right, left_mode, left_value, right_mode, right_value, out):
+def reference_chain(
+    m, w, face, lam, h_left, h_right, left_mode, left_value, right_mode, right_value, out
+):
     """The twin with the kernel's calling convention (empty ``m``/``face`` mean unit/scalar)."""
     n = w.size
     m = np.ones(n) if m.size == 0 else m

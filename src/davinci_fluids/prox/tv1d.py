@@ -19,7 +19,9 @@ def _as_array(name: str, value, n: int, *, positive: bool = False) -> np.ndarray
     if arr.ndim == 0:
         arr = np.full(n, float(arr))
     if arr.shape != (n,):
-        raise ValueError(f"{name} must be a number or an array of length {n}, got shape {arr.shape}")
+        raise ValueError(
+            f"{name} must be a number or an array of length {n}, got shape {arr.shape}"
+        )
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"{name} must be finite")
     if positive and np.any(arr <= 0):
@@ -177,7 +179,14 @@ def _periodic(
         return solve(lam_p).copy()
     if seam_jump(-lam_p) <= 0.0:
         return solve(-lam_p).copy()
-    s_star = brentq(seam_jump, -lam_p, lam_p, xtol=1e-15 * max(lam_p, 1.0), rtol=4 * np.finfo(float).eps, maxiter=200)
+    s_star = brentq(
+        seam_jump,
+        -lam_p,
+        lam_p,
+        xtol=1e-15 * max(lam_p, 1.0),
+        rtol=4 * np.finfo(float).eps,
+        maxiter=200,
+    )
     u = solve(s_star).copy()
     # A seam in the interior of its dual interval means one plug spans the seam: make it
     # exactly uniform from its momentum balance (its boundary duals do not depend on s).

@@ -85,7 +85,10 @@ class FrontTrackingSimulation:
             "kinetic_energy": 0.5 * (velocity**2) @ mass,
             "impulse_forcing": np.sum(mass) * self.forcing.gravity * sol.times,
         }
-        events = [(float(e["time"]), str(e["kind"]), tuple(int(i) for i in e["plug_ids"])) for e in sol.events]
+        events = [
+            (float(e["time"]), str(e["kind"]), tuple(int(i) for i in e["plug_ids"]))
+            for e in sol.events
+        ]
         attrs = {
             "method": "fronts",
             "status": "complete",

@@ -99,7 +99,10 @@ def grid_plug_records(
                 )
             plug_mass = float(np.sum(mass[cells]))
             if np.isfinite(step_dt[j]) and not whole:
-                fr = float(flux[j, run.stop % n if periodic else run.stop] - flux[j, run.start]) / step_dt[j]
+                fr = (
+                    float(flux[j, run.stop % n if periodic else run.stop] - flux[j, run.start])
+                    / step_dt[j]
+                )
                 accel = (fr + float(np.sum(impulse[j, cells])) / step_dt[j]) / plug_mass
             elif np.isfinite(step_dt[j]):
                 fr = float(flux[j, -1] - flux[j, 0]) / step_dt[j] if not periodic else 0.0

@@ -41,7 +41,12 @@ def snapshot_times(t_end: float, snapshots: int | Sequence[float]) -> np.ndarray
             raise ConfigError("run.snapshots", f"must be >= 2 (t = 0 and t_end), got {snapshots}")
         return np.linspace(0.0, t_end, int(snapshots))
     times = np.asarray(list(snapshots), dtype=float)
-    if times.size == 0 or not np.all(np.isfinite(times)) or np.any(times < 0) or np.any(times > t_end):
+    if (
+        times.size == 0
+        or not np.all(np.isfinite(times))
+        or np.any(times < 0)
+        or np.any(times > t_end)
+    ):
         raise ConfigError("run.snapshots", f"times must be finite and within [0, t_end = {t_end}]")
     return np.unique(np.concatenate(([0.0], times, [t_end])))
 
@@ -216,7 +221,13 @@ class Simulation:
                 interval = state.interval
                 while state.interval == interval and not stop.requested:
                     before = state.velocity
-                    result = solver.step(before, state.t, dt)
+                    try:
+                        result = solver.step(before, state.t, dt)
+                    except ConfigError as exc:  # e.g. a forcing expression that blows up
+                        state.status = f"failed at t = {state.t:.6g}: {exc}"
+                        raise SimulationError(
+                            f"{exc} (in the step from t = {state.t:.6g}); the last good snapshot is kept"
+                        ) from None
                     if not np.all(np.isfinite(result.velocity)):
                         state.status = f"failed at t = {state.t:.6g}: non-finite velocity"
                         raise SimulationError(

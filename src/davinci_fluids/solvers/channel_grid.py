@@ -81,8 +81,12 @@ class ChannelGridSolver:
         sigma_faces = material.normal_stress_at(faces)
         #: Coulomb capacities γσ_xx on every face [Pa]; the two ends hold the wall values.
         self.capacity = material.friction * sigma_faces
-        self.capacity[0] = channel.left.friction * sigma_faces[0] if channel.left.has_friction else 0.0
-        self.capacity[-1] = channel.right.friction * sigma_faces[-1] if channel.right.has_friction else 0.0
+        self.capacity[0] = (
+            channel.left.friction * sigma_faces[0] if channel.left.has_friction else 0.0
+        )
+        self.capacity[-1] = (
+            channel.right.friction * sigma_faces[-1] if channel.right.has_friction else 0.0
+        )
         if channel.periodic:
             # the seam is an ordinary interior face of the cycle (σ is periodic in practice;
             # the mean of the two end values keeps the problem symmetric if it is not)
@@ -96,7 +100,9 @@ class ChannelGridSolver:
         """Impulse per area of gravity and body force over a step ending at t_new [Pa s]."""
         impulse = self.mass * self.forcing.gravity * dt
         if self.forcing.body_force is not None:
-            impulse = impulse + dt * self.forcing.body_force_at(self.x, t_new) * self.channel.widths
+            impulse = (
+                impulse + dt * self.forcing.body_force_at(self.x, t_new) * self.channel.widths
+            )
         return impulse
 
     def wall_velocities(self, t: float) -> tuple[float, float]:
@@ -174,7 +180,9 @@ def friction_fluxes(
             candidates.append((abs(slip_left), capacity[0] * np.sign(slip_left)))
         slip_right = wall_velocity[1] - u[-1]
         if capacity[-1] > 0 and abs(slip_right) > tol:
-            candidates.append((abs(slip_right), capacity[-1] * np.sign(slip_right) - cumulative[-1]))
+            candidates.append(
+                (abs(slip_right), capacity[-1] * np.sign(slip_right) - cumulative[-1])
+            )
         elif capacity[-1] == 0:
             candidates.append((np.inf, -cumulative[-1]))  # free right end: s_N = 0
     if candidates:
