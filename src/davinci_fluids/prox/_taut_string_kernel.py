@@ -126,54 +126,69 @@ def _bend_offset(kind, k, n, face, lam, h_left, h_right):
 
 
 @njit(cache=True)
-def _emit(m, w, unit_mass, ka, off_a, kb, off_b, u):
-    """Write one straight piece of the string, cells ka..kb-1, into ``u``.
+def _write_pieces(m, w, unit_mass, path_k, path_off, npath, u):
+    """Write the string's straight pieces into ``u``, one value per piece.
 
-    Local sums: the piece's momentum plus the dual offsets (string − cumulative momentum) at
+    Local sums: a piece's momentum plus the dual offsets (string − cumulative momentum) at
     its two ends, over its mass.  Summing locally keeps the value accurate to the rounding of
-    the piece itself, not of the whole cumulative sum.
+    the piece itself, not of the whole cumulative sum.  The offsets are combined first: they
+    are O(λ) and partly cancel, and adding them one at a time to the O(w) momentum would round
+    w to the precision of λ.
     """
-    seg_mass = 0.0
-    seg_mom = 0.0
-    if unit_mass:
+    for s in range(npath - 1):
+        ka = path_k[s]
+        kb = path_k[s + 1]
+        seg_mom = 0.0
+        if unit_mass:
+            for i in range(ka, kb):
+                seg_mom += w[i]
+            seg_mass = float(kb - ka)
+        else:
+            seg_mass = 0.0
+            for i in range(ka, kb):
+                seg_mass += m[i]
+                seg_mom += m[i] * w[i]
+        value = (seg_mom + (path_off[s + 1] - path_off[s])) / seg_mass
         for i in range(ka, kb):
-            seg_mom += w[i]
-        seg_mass = kb - ka
-    else:
-        for i in range(ka, kb):
-            seg_mass += m[i]
-            seg_mom += m[i] * w[i]
-    value = (seg_mom + off_b - off_a) / seg_mass
-    for i in range(ka, kb):
-        u[i] = value
+            u[i] = value
 
 
 @njit(cache=True)
 def _funnel(m, w, unit_mass, face, lam, h_left, h_right, p, off_p, q, off_q, X0, R0, u):
     """Shortest path from vertex p (offset off_p) to vertex q (offset off_q), streamed.
 
-    Vertices are visited once, left to right, with cumulative mass and momentum carried
-    along (X0, R0 at p).  Each chain stores its points' coordinates, index and offset, so no
-    array of length N is needed beyond the chains themselves.
+    Vertices are visited once, left to right, with cumulative mass and momentum carried along
+    (X0, R0 at p).  Each chain element stores its point and the slope of the chain edge that
+    arrives at it (from the previous element, or from the apex for the first one).  Stored
+    slopes make the common case one division and one comparison per point, and they stay
+    valid when the apex advances along a chain.  A new point can cross the opposite chain only
+    if it has emptied its own chain (otherwise it lies above the first edge of its own chain,
+    which lies above the first edge of the other), so the crossing test reuses the slope just
+    computed.  The string's vertices are recorded in order and written out at the end.
     """
     n = w.size
-    size = q - p + 1
+    size = q - p + 2
     ux = np.empty(size)
     uy = np.empty(size)
+    us = np.empty(size)
     uk = np.empty(size, dtype=np.int64)
     uo = np.empty(size)
     lx = np.empty(size)
     ly = np.empty(size)
+    ls = np.empty(size)
     lk = np.empty(size, dtype=np.int64)
     lo_ = np.empty(size)
+    path_k = np.empty(size, dtype=np.int64)
+    path_off = np.empty(size)
+    npath = 1
+    path_k[0] = p
+    path_off[0] = off_p
     uh = 0
     ut = 0
     lh = 0
     lt = 0
     ax = X0
     ay = R0 + off_p
-    ak = p
-    ao = off_p
     X = X0
     R = R0
     for k in range(p + 1, q + 1):
@@ -190,85 +205,82 @@ def _funnel(m, w, unit_mass, face, lam, h_left, h_right, p, off_p, q, off_q, X0,
             hk = _half_width(k, n, face, lam, h_left, h_right)
             off_hi = hk
             off_lo = -hk
-        y_hi = R + off_hi
-        y_lo = R + off_lo
-        # --- the upper point: does it pass below the lower chain?  Then the apex moves.
-        moved = False
-        while lt > lh and _below(ax, ay, lx[lh], ly[lh], X, y_hi):
-            _emit(m, w, unit_mass, ak, ao, lk[lh], lo_[lh], u)
-            ax = lx[lh]
-            ay = ly[lh]
-            ak = lk[lh]
-            ao = lo_[lh]
-            lh += 1
-            moved = True
-        if moved:
-            uh = 0
-            ut = 0
-        else:
-            keep = False
-            while ut > uh and not keep:
-                if ut - 1 > uh:
-                    xa = ux[ut - 2]
-                    ya = uy[ut - 2]
-                else:
-                    xa = ax
-                    ya = ay
-                if _above(xa, ya, ux[ut - 1], uy[ut - 1], X, y_hi):
-                    keep = True
+        y = R + off_hi
+        # --- the upper point: drop chain points that no longer bind (convexity) ...
+        slope = 0.0
+        searching = True
+        while searching:
+            if ut > uh:
+                slope = (y - uy[ut - 1]) / (X - ux[ut - 1])
+                if slope > us[ut - 1]:
+                    searching = False
                 else:
                     ut -= 1
+            else:
+                slope = (y - ay) / (X - ax)
+                searching = False
+        # ... and if it is alone, it may pass below the lower chain: the apex moves on
+        if ut == uh:
+            while lt > lh and slope < ls[lh]:
+                ax = lx[lh]
+                ay = ly[lh]
+                path_k[npath] = lk[lh]
+                path_off[npath] = lo_[lh]
+                npath += 1
+                lh += 1
+                slope = (y - ay) / (X - ax)
         ux[ut] = X
-        uy[ut] = y_hi
+        uy[ut] = y
+        us[ut] = slope
         uk[ut] = k
         uo[ut] = off_hi
         ut += 1
-        # --- the lower point, symmetrically
-        moved = False
-        while ut > uh and _above(ax, ay, ux[uh], uy[uh], X, y_lo):
-            _emit(m, w, unit_mass, ak, ao, uk[uh], uo[uh], u)
-            ax = ux[uh]
-            ay = uy[uh]
-            ak = uk[uh]
-            ao = uo[uh]
-            uh += 1
-            moved = True
-        if moved:
-            lh = 0
-            lt = 0
-        else:
-            keep = False
-            while lt > lh and not keep:
-                if lt - 1 > lh:
-                    xa = lx[lt - 2]
-                    ya = ly[lt - 2]
-                else:
-                    xa = ax
-                    ya = ay
-                if _below(xa, ya, lx[lt - 1], ly[lt - 1], X, y_lo):
-                    keep = True
+        # --- the lower point, symmetrically (concavity; may pass above the upper chain)
+        y = R + off_lo
+        searching = True
+        while searching:
+            if lt > lh:
+                slope = (y - ly[lt - 1]) / (X - lx[lt - 1])
+                if slope < ls[lt - 1]:
+                    searching = False
                 else:
                     lt -= 1
+            else:
+                slope = (y - ay) / (X - ax)
+                searching = False
+        if lt == lh:
+            while ut > uh and slope > us[uh]:
+                ax = ux[uh]
+                ay = uy[uh]
+                path_k[npath] = uk[uh]
+                path_off[npath] = uo[uh]
+                npath += 1
+                uh += 1
+                slope = (y - ay) / (X - ax)
         lx[lt] = X
-        ly[lt] = y_lo
+        ly[lt] = y
+        ls[lt] = slope
         lk[lt] = k
         lo_[lt] = off_lo
         lt += 1
     # the rest of the string follows the chain that still bends (the other is the end point)
     if ut - uh >= lt - lh:
         for i in range(uh, ut):
-            if uk[i] != ak:
-                _emit(m, w, unit_mass, ak, ao, uk[i], uo[i], u)
-                ak = uk[i]
-                ao = uo[i]
+            if uk[i] != path_k[npath - 1]:
+                path_k[npath] = uk[i]
+                path_off[npath] = uo[i]
+                npath += 1
     else:
         for i in range(lh, lt):
-            if lk[i] != ak:
-                _emit(m, w, unit_mass, ak, ao, lk[i], lo_[i], u)
-                ak = lk[i]
-                ao = lo_[i]
-    if ak != q:
-        _emit(m, w, unit_mass, ak, ao, q, off_q, u)
+            if lk[i] != path_k[npath - 1]:
+                path_k[npath] = lk[i]
+                path_off[npath] = lo_[i]
+                npath += 1
+    if path_k[npath - 1] != q:
+        path_k[npath] = q
+        path_off[npath] = off_q
+        npath += 1
+    _write_pieces(m, w, unit_mass, path_k, path_off, npath, u)
 
 
 @njit(cache=True)

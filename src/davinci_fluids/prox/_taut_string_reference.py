@@ -231,7 +231,7 @@ def taut_string_reference(m, w, h, left_mode, left_value, right_mode, right_valu
         for (ka, ya), (kb, yb) in zip(path[:-1], path[1:], strict=True):
             # local sums: the segment's momentum plus the dual offsets at its two ends
             seg_mass = m[ka:kb].sum()
-            seg_mom = (m[ka:kb] * w[ka:kb]).sum() + (yb - R[kb]) - (ya - R[ka])
+            seg_mom = (m[ka:kb] * w[ka:kb]).sum() + ((yb - R[kb]) - (ya - R[ka]))
             u[ka:kb] = seg_mom / seg_mass
     return u
 
