@@ -241,3 +241,18 @@ def test_first_order_in_dt_with_time_dependent_forcing():
     errors = [np.sqrt(np.mean((final(dt) - reference) ** 2)) for dt in dts]
     order = np.polyfit(np.log(dts), np.log(errors), 1)[0]
     assert 0.85 < order < 1.15, (errors, order)
+
+
+def test_boundary_speed_tracked_and_from_psi_normal():
+    """Edge speed vs (PlugVelocity) γσx₀²/(2ρα l²): tracked edges and (PsiNormal) on ψ."""
+    ds = run(config(run={"snapshots": 51}))
+    sel = (ds.plug_at_wall.values == 0) & (ds.plug_time.values >= 0.005)
+    sel &= ds.plug_time.values < ds.time.values[-1]  # centred differences only
+    half = ds.plug_width.values[sel] / 2
+    exact = 0.5 * 1.0 * 0.5**2 / (2 * 1.0 * 0.5 * half**2)
+    for side, sign in (("right", 1.0), ("left", -1.0)):
+        tracked = sign * ds[f"plug_boundary_speed_{side}"].values[sel]
+        from_psi = sign * ds[f"plug_psi_speed_{side}"].values[sel]
+        assert np.max(np.abs(tracked / exact - 1)) < 0.01
+        # ψ on the grid moves in steps of cells; the weak form still agrees to a few per cent
+        assert np.max(np.abs(from_psi / exact - 1)) < 0.05

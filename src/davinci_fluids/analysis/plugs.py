@@ -150,24 +150,26 @@ def psi_cells(velocity: np.ndarray, dx: float, *, periodic: bool = False) -> np.
 
 
 def psi_front_speed(
-    psi_before: np.ndarray, psi_after: np.ndarray, dt: float, dx: float, lo: int, hi: int
+    psi_before: np.ndarray, psi_after: np.ndarray, dt: float, dx: float, lo: int, hi: int,
+    jump: float,
 ) -> float:
-    """Speed of the ψ = 0 front between cells lo..hi, from (PsiNormal) in weak form [m s⁻¹].
+    """Speed of a ψ = 0 front inside the window of faces lo..hi−1, (PsiNormal) in weak form [m s⁻¹].
 
     (PsiNormal), V = −∂ₜψ ∂ₓψ/|∂ₓψ|² in 1D, is a ratio of two distributions that both carry a
     δ at the plug edge, where ψ jumps from 0 to its outer value ("the δ-functions cancel").
-    Integrating numerator and denominator over a window [lo, hi) that contains the edge at both
-    times gives the well-behaved ratio
+    Integrating the numerator over a window that contains the edge at both times, and taking
+    the δ weight of the denominator, gives the well-behaved ratio
 
-        V ≈ −(d/dt ∫ψ dx) / (ψ(hi) − ψ(lo)),
+        V ≈ −(d/dt ∫_window ψ dx) / [ψ]
 
-    with ψ(hi) − ψ(lo) the jump across the window.  A positive value moves the edge to +x.
+    where [ψ] = ψ(outside) − ψ(inside) is the jump across the edge in the +x direction
+    (``jump``: +ψ_out at a right edge, −ψ_out at a left edge).  A positive value moves the
+    edge to +x.
     """
-    num = (np.sum(psi_after[lo:hi]) - np.sum(psi_before[lo:hi])) * dx / dt
-    jump = 0.5 * ((psi_after[hi - 1] + psi_before[hi - 1]) - (psi_after[lo] + psi_before[lo]))
-    if jump == 0.0:
+    if jump == 0.0 or not np.isfinite(jump):
         return float("nan")
-    return float(-num / jump)
+    rate = (np.sum(psi_after[lo:hi]) - np.sum(psi_before[lo:hi])) * dx / dt
+    return float(-rate / jump)
 
 
 def edge_position(

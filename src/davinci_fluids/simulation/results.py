@@ -26,6 +26,7 @@ from davinci_fluids.analysis.plugs import (
     find_plugs,
     plug_tolerance,
     psi_cells,
+    psi_faces,
     psi_front_speed,
 )
 
@@ -73,7 +74,10 @@ def grid_plug_records(
     plug_map = np.full((nt, n), -1, dtype=np.int32)
     per_time: list[dict[int, dict[str, float]]] = []
     runs_at: list[dict[int, Any]] = []
-    psi = np.array([psi_cells(v, dx, periodic=periodic) for v in velocity])
+    # ψ on faces, where the gradients live: a face next to a plug edge carries ½((u_out − V)/Δx)²,
+    # which varies continuously as the true edge crosses the cell, so the weak-form (PsiNormal)
+    # speed is not quantised to whole cells
+    psi = np.array([psi_faces(v, dx) for v in velocity])
     for j in range(nt):
         u = velocity[j]
         runs = find_plugs(u, periodic=periodic, tol=plug_tolerance(u))
@@ -143,15 +147,18 @@ def _boundary_speeds(times, per_time, runs_at, psi, dx, n, periodic) -> None:
             run_a, run_b = runs_at[lo_j][pid], runs_at[hi_j][pid]
             if periodic or run_a.stop - run_a.start >= n:
                 continue  # windows across the seam are not needed for the diagnostics here
-            # windows containing the edge at both times, 3 cells of margin
-            if run_a.start > 0 and run_b.start > 0:
-                lo = max(min(run_a.start, run_b.start) - 3, 0)
-                hi = min(max(run_a.start, run_b.start) + 3, n)
-                rec["psi_speed_left"] = psi_front_speed(psi[lo_j], psi[hi_j], span, dx, lo, hi)
-            if run_a.stop < n and run_b.stop < n:
+            # windows of faces containing the edge at both times, 3 cells of margin; the jump
+            # [ψ] is the outer value one face beyond the edge face, at both times
+            if run_a.start > 1 and run_b.start > 1:
+                lo = max(min(run_a.start, run_b.start) - 4, 0)
+                hi = min(max(run_a.start, run_b.start) + 2, n - 1)
+                outer = 0.5 * (psi[lo_j][run_a.start - 2] + psi[hi_j][run_b.start - 2])
+                rec["psi_speed_left"] = psi_front_speed(psi[lo_j], psi[hi_j], span, dx, lo, hi, -outer)
+            if run_a.stop < n - 1 and run_b.stop < n - 1:
                 lo = max(min(run_a.stop, run_b.stop) - 3, 0)
-                hi = min(max(run_a.stop, run_b.stop) + 3, n)
-                rec["psi_speed_right"] = psi_front_speed(psi[lo_j], psi[hi_j], span, dx, lo, hi)
+                hi = min(max(run_a.stop, run_b.stop) + 3, n - 1)
+                outer = 0.5 * (psi[lo_j][run_a.stop] + psi[hi_j][run_b.stop])
+                rec["psi_speed_right"] = psi_front_speed(psi[lo_j], psi[hi_j], span, dx, lo, hi, outer)
 
 
 def records_to_variables(rows: list[dict[str, float]]) -> dict[str, xr.DataArray]:
