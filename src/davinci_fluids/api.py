@@ -90,6 +90,7 @@ def summarize(ds: xr.Dataset, config: Config) -> dict[str, Any]:
         rows, events,
         initial=lambda x: v0(x=x), traction=material.traction_at, density=material.density_at,
         domain=(channel.a, channel.b), dx=channel.dx, periodic=channel.periodic,
+        free_ends=(not channel.left.has_friction, not channel.right.has_friction),
     )  # fmt: skip
     return {
         "method": ds.attrs.get("method"),

@@ -41,6 +41,7 @@ def fit_growth(
     domain: tuple[float, float],
     dx: float,
     periodic: bool,
+    free_ends: tuple[bool, bool] = (True, True),
 ) -> list[dict[str, object]]:
     """One entry per plug that grew from an extremum or a free end.
 
@@ -54,6 +55,8 @@ def fit_growth(
         v₀(x), γσ_xx(x) and ρ(x) as vectorised callables, for the analytic prefactors.
     domain, dx, periodic
         The channel, for locating wall plugs and the finite-difference step.
+    free_ends
+        Whether the (left, right) ends are free; the t^{1/2} law holds only there.
 
     Returns
     -------
@@ -78,8 +81,8 @@ def fit_growth(
         if len(recs) < 3:
             continue
         at_wall = bool(first["at_wall"])
-        if first["cells"] > max(4 * MIN_FIT_CELLS, 0.05 * (b - a) / dx) and first["time"] > 0:
-            continue  # born large (e.g. by a split): not a growth from a point
+        if first["cells"] > max(4 * MIN_FIT_CELLS, 0.05 * (b - a) / dx):
+            continue  # born large (a plateau, a split, a column at rest): not grown from a point
         stop = merged_at.get(pid, np.inf)
         use = [
             r for r in recs
@@ -92,11 +95,15 @@ def fit_growth(
         if at_wall:
             size = np.array([r["width"] for r in use])
             measure = "width"
-            x_wall = a if abs(first["left"] - a) < abs(first["right"] - b) else b
+            at_left = abs(first["left"] - a) < abs(first["right"] - b)
+            x_wall = a if at_left else b
             x_probe = min(max(x_wall, a + 2 * h), b - 2 * h)
             s = _slope(initial, x_probe, h)
             tr, rho = float(traction(np.array([x_wall]))[0]), float(density(np.array([x_wall]))[0])
-            analytic = (0.5, float(np.sqrt(2 * tr / (rho * abs(s))))) if s != 0 else (None, None)
+            free = free_ends[0] if at_left else free_ends[1]
+            analytic = (
+                (0.5, float(np.sqrt(2 * tr / (rho * abs(s))))) if s != 0 and free else (None, None)
+            )
             origin = x_wall
         else:
             size = np.array([r["width"] for r in use]) / 2.0
@@ -126,9 +133,16 @@ def fit_growth(
                 "fit_time_range": [float(t[0]), float(t[-1])],
                 "analytic_exponent": analytic[0],
                 "analytic_prefactor": analytic[1],
+                "analytic_law": _LAWS["wall" if at_wall else "interior"] if analytic[0] else None,
             }
         )
     return results
+
+
+_LAWS = {
+    "interior": "small-time law of the local parabola: l = (3 gamma sigma t / (2 rho c2))^(1/3)",
+    "wall": "free end, small-time law: w = (2 gamma sigma t / (rho |v0'|))^(1/2)",
+}
 
 
 def _centre(rec: dict[str, float], domain: tuple[float, float], periodic: bool) -> float:

@@ -1,0 +1,25 @@
+"""Every example config validates and runs; the built-in default is the shipped example."""
+
+from pathlib import Path
+
+import pytest
+
+from davinci_fluids.api import run
+from davinci_fluids.cli import _default_config_text
+from davinci_fluids.io.config import load_config
+
+EXAMPLES = sorted((Path(__file__).parents[1] / "examples").glob("*.toml"))
+
+
+def test_builtin_default_is_the_shipped_example():
+    shipped = (Path(__file__).parents[1] / "examples" / "paper_parabola.toml").read_text()
+    assert _default_config_text() == shipped
+
+
+@pytest.mark.parametrize("path", EXAMPLES, ids=lambda p: p.stem)
+def test_example_runs(path, tmp_path):
+    config = load_config(path)
+    ds = run(config, out_dir=tmp_path)
+    assert ds.attrs["status"] == "complete"
+    assert (tmp_path / "result.nc").exists() and (tmp_path / "summary.json").exists()
+    assert ds.sizes["plug_record"] > 0  # every example forms plugs
