@@ -7,6 +7,8 @@ from davinci_fluids.analytic.channel import (
     parabolic_plug_acceleration,
     parabolic_plug_velocity,
     parabolic_profile,
+    paraboloid_plug_radius,
+    paraboloid_plug_velocity,
     power_law_half_width,
 )
 
@@ -17,5 +19,7 @@ __all__ = [
     "parabolic_plug_acceleration",
     "parabolic_plug_velocity",
     "parabolic_profile",
+    "paraboloid_plug_radius",
+    "paraboloid_plug_velocity",
     "power_law_half_width",
 ]

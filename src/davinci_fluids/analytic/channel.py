@@ -131,3 +131,50 @@ def free_end_plug_width(
     """
     t = np.asarray(t, dtype=float)
     return np.sqrt(2.0 * friction * normal_stress * t / (density * abs(slope)))
+
+
+def paraboloid_plug_radius(
+    t: float | np.ndarray,
+    *,
+    friction: float,
+    normal_stress: float,
+    density: float,
+    alpha: float,
+    x0: float,
+) -> np.ndarray:
+    """Plug radius around an axisymmetric paraboloidal maximum, outer flow included.
+
+    For v₀ = U − α (r/x₀)² in a round duct (lateral stress p), the outer flow is not
+    v₀ + g t as in the channel: level sets are circles of curvature 1/r, and
+    (1/r)∂ᵣ(rγp sgn ∂ᵣv) = −γp/r there, so v_out = v₀ + (g − γp/(ρr)) t.  The plug obeys
+    (Accel) with friction 2πRγp over mass πR²ρ, and its edge matches v_out.  A self-similar
+    R = A t^{1/3} solves both exactly, with
+
+    .. math:: R^3 = \\frac{2\\gamma p\\, x_0^2\\, t}{\\rho\\alpha},
+
+    4/3 of the channel's (PlugPosition) value: the paper's 1D argument fixes only the
+    exponent in 2D (THEORY.md §3).  Derivation: docs/axisymmetric.md.
+    """  # fmt: skip
+    t = np.asarray(t, dtype=float)
+    return np.cbrt(2.0 * friction * normal_stress * x0**2 * t / (density * alpha))
+
+
+def paraboloid_plug_velocity(
+    t: float | np.ndarray,
+    *,
+    U: float,
+    gravity: float,
+    friction: float,
+    normal_stress: float,
+    density: float,
+    alpha: float,
+    x0: float,
+) -> np.ndarray:
+    """Plug velocity V = U + g t − α (R/x₀)² − γp t/(ρR) (continuity with the outer flow)."""  # fmt: skip
+    t = np.asarray(t, dtype=float)
+    R = paraboloid_plug_radius(
+        t, friction=friction, normal_stress=normal_stress, density=density, alpha=alpha, x0=x0
+    )
+    with np.errstate(invalid="ignore", divide="ignore"):
+        drag = np.where(t > 0, friction * normal_stress * t / (density * R), 0.0)
+    return U + gravity * t - alpha * (R / x0) ** 2 - drag

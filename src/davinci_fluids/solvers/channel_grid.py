@@ -29,6 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from davinci_fluids.errors import ConfigError
 from davinci_fluids.geometry.channel import Channel
 from davinci_fluids.model.material import DaVinciMaterial, Forcing
 from davinci_fluids.prox import tv1d
@@ -58,6 +59,11 @@ class ChannelGridSolver:
     ----------
     material, forcing, channel
         The model and the domain; validated when this object is built.
+    geometry
+        ``"planar"`` (the channel, per unit area) or ``"axisymmetric"``: a round pipe with
+        v = v(r) ẑ on r ∈ [0, R] = [channel.a, channel.b] (a = 0; the profiles' ``x`` is r; the
+        right wall is the pipe wall).  The duct's TV flow then reduces exactly to a 1D weighted
+        problem with cell masses ρπ(r₊² − r₋²) and face weights γp·2πr (THEORY.md §3).
 
     Notes
     -----
@@ -69,24 +75,45 @@ class ChannelGridSolver:
 
     name = "grid"
 
-    def __init__(self, material: DaVinciMaterial, forcing: Forcing, channel: Channel) -> None:
+    def __init__(
+        self,
+        material: DaVinciMaterial,
+        forcing: Forcing,
+        channel: Channel,
+        *,
+        geometry: str = "planar",
+    ) -> None:
+        if geometry not in ("planar", "axisymmetric"):
+            raise ConfigError("geometry", f"must be 'planar' or 'axisymmetric', got {geometry!r}")
+        if geometry == "axisymmetric" and (channel.a != 0.0 or channel.periodic):
+            raise ConfigError(
+                "geometry.x", "a round pipe runs over r in [0, R]: a = 0, no periodic ends"
+            )
         self.material = material
         self.forcing = forcing
         self.channel = channel
+        self.geometry = geometry
         x = channel.centers
         faces = channel.faces
         self.x = x
         self.density = material.density_at(x)
-        self.mass = self.density * channel.widths
+        # Metric factors: per unit area of the channel's (y, z) plane; or, for a round pipe with
+        # v = v(r) ẑ, per unit length of pipe: the annulus area of a cell and the circumference
+        # of a face (the TV of a radial function is ∫ γp |∂ᵣv| 2πr dr).
+        if geometry == "planar":
+            self.cell_measure = channel.widths
+            face_measure = np.ones_like(faces)
+        else:
+            self.cell_measure = np.pi * (faces[1:] ** 2 - faces[:-1] ** 2)
+            face_measure = 2.0 * np.pi * faces
+        self.mass = self.density * self.cell_measure
         sigma_faces = material.normal_stress_at(faces)
-        #: Coulomb capacities γσ_xx on every face [Pa]; the two ends hold the wall values.
-        self.capacity = material.friction * sigma_faces
-        self.capacity[0] = (
-            channel.left.friction * sigma_faces[0] if channel.left.has_friction else 0.0
-        )
-        self.capacity[-1] = (
-            channel.right.friction * sigma_faces[-1] if channel.right.has_friction else 0.0
-        )
+        #: Coulomb capacities on every face (γσ_xx [Pa]; times 2πr for a pipe); the two ends
+        #: hold the wall values.
+        wall_friction = np.full(faces.size, material.friction)
+        wall_friction[0] = channel.left.friction if channel.left.has_friction else 0.0
+        wall_friction[-1] = channel.right.friction if channel.right.has_friction else 0.0
+        self.capacity = wall_friction * sigma_faces * face_measure
         if channel.periodic:
             # the seam is an ordinary interior face of the cycle (σ is periodic in practice;
             # the mean of the two end values keeps the problem symmetric if it is not)
@@ -100,9 +127,7 @@ class ChannelGridSolver:
         """Impulse per area of gravity and body force over a step ending at t_new [Pa s]."""
         impulse = self.mass * self.forcing.gravity * dt
         if self.forcing.body_force is not None:
-            impulse = (
-                impulse + dt * self.forcing.body_force_at(self.x, t_new) * self.channel.widths
-            )
+            impulse = impulse + dt * self.forcing.body_force_at(self.x, t_new) * self.cell_measure
         return impulse
 
     def wall_velocities(self, t: float) -> tuple[float, float]:
