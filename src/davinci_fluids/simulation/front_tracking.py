@@ -11,7 +11,7 @@ import xarray as xr
 from davinci_fluids.geometry.channel import Channel
 from davinci_fluids.model.material import DaVinciMaterial, Forcing
 from davinci_fluids.model.profiles import Profile, ProfileSpec, as_profile
-from davinci_fluids.simulation.results import assemble
+from davinci_fluids.simulation.results import add_psi_speeds, assemble
 from davinci_fluids.simulation.simulation import snapshot_times
 
 
@@ -77,9 +77,12 @@ class FrontTrackingSimulation:
             row["at_wall"] = int(
                 not ch.periodic and (rec["left"] <= ch.a + tol or rec["right"] >= ch.b - tol)
             )
+            rows.append(row)
+        if not ch.periodic:
+            add_psi_speeds(sol.times, velocity, np.asarray(sol.plug_id), rows, ch.dx)
+        for row in rows:
             row.setdefault("psi_speed_left", np.nan)
             row.setdefault("psi_speed_right", np.nan)
-            rows.append(row)
         budgets = {
             "momentum": velocity @ mass,
             "kinetic_energy": 0.5 * (velocity**2) @ mass,

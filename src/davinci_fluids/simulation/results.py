@@ -20,6 +20,7 @@ import xarray as xr
 from davinci_fluids._version import __version__
 from davinci_fluids.analysis.budgets import BUDGET_VARIABLES
 from davinci_fluids.analysis.plugs import (
+    PlugRun,
     PlugTracker,
     cells_of,
     edge_position,
@@ -129,21 +130,28 @@ def grid_plug_records(
     return plug_map, rows, tracker.events
 
 
-def _boundary_speeds(times, per_time, runs_at, psi, dx, n, periodic) -> None:
-    """Fill tracked and (PsiNormal) boundary speeds for plugs seen at neighbouring times."""
+def _boundary_speeds(times, per_time, runs_at, psi, dx, n, periodic, tracked=True) -> None:
+    """Fill tracked and (PsiNormal) boundary speeds for plugs seen at neighbouring times.
+
+    ``runs_at[j][pid]`` is the plug's cell run at snapshot j and ``psi`` ψ on faces.  With
+    ``tracked=False`` the records keep their own boundary speeds (front tracking reports
+    exact ones) and only the ψ speeds are added.
+    """
     nt = len(per_time)
     for j in range(nt):
         for pid, rec in per_time[j].items():
             for side in ("left", "right"):
-                rec[f"boundary_speed_{side}"] = float("nan")
+                if tracked:
+                    rec[f"boundary_speed_{side}"] = float("nan")
                 rec[f"psi_speed_{side}"] = float("nan")
             lo_j, hi_j = max(j - 1, 0), min(j + 1, nt - 1)
-            if lo_j == hi_j or pid not in per_time[lo_j] or pid not in per_time[hi_j]:
+            if lo_j == hi_j or pid not in runs_at[lo_j] or pid not in runs_at[hi_j]:
                 continue
-            a, b = per_time[lo_j][pid], per_time[hi_j][pid]
             span = times[hi_j] - times[lo_j]
-            for side in ("left", "right"):
-                rec[f"boundary_speed_{side}"] = (b[side] - a[side]) / span
+            if tracked:
+                a, b = per_time[lo_j][pid], per_time[hi_j][pid]
+                for side in ("left", "right"):
+                    rec[f"boundary_speed_{side}"] = (b[side] - a[side]) / span
             run_a, run_b = runs_at[lo_j][pid], runs_at[hi_j][pid]
             if periodic or run_a.stop - run_a.start >= n:
                 continue  # windows across the seam are not needed for the diagnostics here
@@ -153,12 +161,41 @@ def _boundary_speeds(times, per_time, runs_at, psi, dx, n, periodic) -> None:
                 lo = max(min(run_a.start, run_b.start) - 4, 0)
                 hi = min(max(run_a.start, run_b.start) + 2, n - 1)
                 outer = 0.5 * (psi[lo_j][run_a.start - 2] + psi[hi_j][run_b.start - 2])
-                rec["psi_speed_left"] = psi_front_speed(psi[lo_j], psi[hi_j], span, dx, lo, hi, -outer)
+                rec["psi_speed_left"] = psi_front_speed(
+                    psi[lo_j], psi[hi_j], span, dx, lo, hi, -outer
+                )
             if run_a.stop < n - 1 and run_b.stop < n - 1:
                 lo = max(min(run_a.stop, run_b.stop) - 3, 0)
                 hi = min(max(run_a.stop, run_b.stop) + 3, n - 1)
                 outer = 0.5 * (psi[lo_j][run_a.stop] + psi[hi_j][run_b.stop])
-                rec["psi_speed_right"] = psi_front_speed(psi[lo_j], psi[hi_j], span, dx, lo, hi, outer)
+                rec["psi_speed_right"] = psi_front_speed(
+                    psi[lo_j], psi[hi_j], span, dx, lo, hi, outer
+                )
+
+
+def add_psi_speeds(
+    times: np.ndarray,
+    velocity: np.ndarray,
+    plug_map: np.ndarray,
+    rows: list[dict[str, float]],
+    dx: float,
+) -> None:
+    """(PsiNormal) edge speeds for plugs given as an id map (front tracking), in place."""
+    nt, n = plug_map.shape
+    per_time: list[dict[int, dict[str, float]]] = [{} for _ in range(nt)]
+    index = {float(t): j for j, t in enumerate(times)}
+    for rec in rows:
+        per_time[index[float(rec["time"])]][int(rec["plug_id"])] = rec
+    runs_at = []
+    for j in range(nt):
+        runs = {}
+        for pid in per_time[j]:
+            cells = np.flatnonzero(plug_map[j] == pid)
+            if cells.size >= 2 and cells[-1] - cells[0] + 1 == cells.size:  # contiguous
+                runs[pid] = PlugRun(int(cells[0]), int(cells[-1]) + 1)
+        runs_at.append(runs)
+    psi = np.array([psi_faces(v, dx) for v in velocity])
+    _boundary_speeds(times, per_time, runs_at, psi, dx, n, periodic=False, tracked=False)
 
 
 def records_to_variables(rows: list[dict[str, float]]) -> dict[str, xr.DataArray]:
