@@ -1,0 +1,227 @@
+"""Duct cross-sections for 2D flows v = v(x, y, t) ẑ: rectangle, disk, annulus, any mask.
+
+A cross-section is a uniform grid of cells over a bounding box, and a boolean mask of the cells
+inside the section (the cell centre is inside the shape).  Faces between an inside and an
+outside cell, and the faces on the box edge, are walls, unless the rectangle is periodic in
+that direction.  The solver sees only the mask, the cell sizes and the wall faces.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from davinci_fluids.errors import ConfigError
+from davinci_fluids.geometry.channel import MIN_CELLS, Wall
+
+SHAPES = ("rectangle", "disk", "annulus", "mask")
+
+
+def _cells(cells: tuple[int, int] | list[int]) -> tuple[int, int]:
+    try:
+        nx, ny = (int(c) for c in cells)
+    except (TypeError, ValueError):
+        raise ConfigError("geometry.cells", f"must be [nx, ny], got {cells!r}") from None
+    if nx != cells[0] or ny != cells[1] or min(nx, ny) < MIN_CELLS:
+        raise ConfigError("geometry.cells", f"must be two integers >= {MIN_CELLS}, got {cells!r}")
+    return nx, ny
+
+
+def _interval(name: str, value) -> tuple[float, float]:
+    try:
+        a, b = (float(v) for v in value)
+    except (TypeError, ValueError):
+        raise ConfigError(f"geometry.{name}", f"must be [lo, hi], got {value!r}") from None
+    if not (np.isfinite(a) and np.isfinite(b) and a < b):
+        raise ConfigError(
+            f"geometry.{name}", f"must be [lo, hi] with finite lo < hi, got {value!r}"
+        )
+    return a, b
+
+
+def load_mask(path: str | Path) -> np.ndarray:
+    """A boolean mask from a ``.npy`` array or a ``.png`` image (rows are y, from the top).
+
+    PNG: a pixel is inside where its grey level is above one half (white inside, black
+    outside); the image's first row is the top of the section, so rows are flipped to make
+    the first array row the smallest y.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise ConfigError("geometry.mask", f"file not found: {path}")
+    if path.suffix.lower() == ".npy":
+        mask = np.load(path, allow_pickle=False)
+    elif path.suffix.lower() == ".png":
+        import matplotlib.image
+
+        img = np.asarray(matplotlib.image.imread(path), dtype=float)
+        grey = img[..., :3].mean(axis=-1) if img.ndim == 3 else img
+        mask = grey[::-1] > 0.5
+    else:
+        raise ConfigError("geometry.mask", f"must be a .npy or .png file, got {path.name}")
+    mask = np.asarray(mask)
+    if mask.ndim != 2:
+        raise ConfigError("geometry.mask", f"must be a 2D array, got shape {mask.shape}")
+    return mask.astype(bool)
+
+
+@dataclass(frozen=True)
+class Duct:
+    """A duct cross-section on a uniform grid.
+
+    Parameters
+    ----------
+    x, y
+        The bounding box [m].
+    mask
+        (ny, nx) boolean array: cells inside the section (row j is y_j, column i is x_i).
+    wall
+        The wall around the section (``free`` or ``frictional``).
+    periodic
+        (in x, in y): periodic edges of the box (rectangles only); such edges are not walls.
+    shape
+        The shape's name, for provenance.
+    """
+
+    x: tuple[float, float]
+    y: tuple[float, float]
+    mask: np.ndarray
+    wall: Wall = field(default_factory=lambda: Wall(side="duct"))
+    periodic: tuple[bool, bool] = (False, False)
+    shape: str = "mask"
+
+    def __post_init__(self) -> None:
+        mask = np.asarray(self.mask, dtype=bool)
+        object.__setattr__(self, "mask", mask)
+        if mask.ndim != 2 or min(mask.shape) < MIN_CELLS:
+            raise ConfigError(
+                "geometry.mask",
+                f"must be 2D with at least {MIN_CELLS} cells a side, got {mask.shape}",
+            )
+        if not mask.any():
+            raise ConfigError("geometry.mask", "has no cells inside the section")
+        if self.wall.type == "periodic":
+            raise ConfigError(
+                "walls.type",
+                "a duct wall is 'free' or 'frictional'; periodic edges are set per axis",
+            )
+        if any(self.periodic) and self.shape != "rectangle":
+            raise ConfigError(
+                "walls.periodic", f"periodic edges need shape = 'rectangle', got {self.shape!r}"
+            )
+
+    # --- constructors --------------------------------------------------------------------
+    @classmethod
+    def rectangle(
+        cls,
+        x=(0.0, 1.0),
+        y=(0.0, 1.0),
+        cells=(64, 64),
+        *,
+        wall: Wall | None = None,
+        periodic: tuple[bool, bool] = (False, False),
+    ) -> Duct:
+        """The full box [x0, x1] × [y0, y1]."""  # fmt: skip
+        nx, ny = _cells(cells)
+        return cls(_interval("x", x), _interval("y", y), np.ones((ny, nx), bool),
+                   wall or Wall(side="duct"), tuple(bool(p) for p in periodic), "rectangle")  # fmt: skip
+
+    @classmethod
+    def disk(
+        cls, radius: float, cells=(64, 64), *, center=(0.0, 0.0), wall: Wall | None = None
+    ) -> Duct:
+        """A disk of the given radius [m] in its bounding square."""
+        return cls._ring(radius, 0.0, cells, center, wall, "disk")
+
+    @classmethod
+    def annulus(
+        cls,
+        radius: float,
+        inner_radius: float,
+        cells=(64, 64),
+        *,
+        center=(0.0, 0.0),
+        wall: Wall | None = None,
+    ) -> Duct:
+        """inner_radius < r < radius, in the bounding square of the outer circle."""  # fmt: skip
+        if not (np.isfinite(inner_radius) and 0 < inner_radius):
+            raise ConfigError("geometry.inner_radius", f"must be > 0, got {inner_radius!r}")
+        return cls._ring(radius, inner_radius, cells, center, wall, "annulus")
+
+    @classmethod
+    def _ring(cls, radius, inner, cells, center, wall, shape) -> Duct:
+        if not (np.isfinite(radius) and radius > 0):
+            raise ConfigError("geometry.radius", f"must be > 0, got {radius!r}")
+        if inner >= radius:
+            raise ConfigError(
+                "geometry.inner_radius", f"must be smaller than radius = {radius}, got {inner}"
+            )
+        nx, ny = _cells(cells)
+        cx, cy = (float(c) for c in center)
+        x, y = (cx - radius, cx + radius), (cy - radius, cy + radius)
+        xc = x[0] + (np.arange(nx) + 0.5) * (2 * radius / nx)
+        yc = y[0] + (np.arange(ny) + 0.5) * (2 * radius / ny)
+        r = np.hypot(xc[None, :] - cx, yc[:, None] - cy)
+        mask = (r < radius) & (r > inner)
+        if not mask.any() or (inner > 0 and mask.all()):
+            raise ConfigError("geometry.cells", f"too coarse to resolve the {shape}: {cells!r}")
+        return cls(x, y, mask, wall or Wall(side="duct"), (False, False), shape)
+
+    @classmethod
+    def from_mask(cls, mask, x=(0.0, 1.0), y=(0.0, 1.0), *, wall: Wall | None = None) -> Duct:
+        """Any section: an (ny, nx) boolean array or a path to a .npy/.png file."""
+        if isinstance(mask, str | Path):
+            mask = load_mask(mask)
+        return cls(
+            _interval("x", x), _interval("y", y), np.asarray(mask, bool), wall or Wall(side="duct")
+        )
+
+    # --- grid ----------------------------------------------------------------------------
+    @property
+    def cells(self) -> tuple[int, int]:
+        """(nx, ny)."""
+        ny, nx = self.mask.shape
+        return nx, ny
+
+    @property
+    def dx(self) -> float:
+        return (self.x[1] - self.x[0]) / self.cells[0]
+
+    @property
+    def dy(self) -> float:
+        return (self.y[1] - self.y[0]) / self.cells[1]
+
+    @property
+    def x_centers(self) -> np.ndarray:
+        return self.x[0] + (np.arange(self.cells[0]) + 0.5) * self.dx
+
+    @property
+    def y_centers(self) -> np.ndarray:
+        return self.y[0] + (np.arange(self.cells[1]) + 0.5) * self.dy
+
+    @property
+    def area(self) -> float:
+        """Area of the section on the grid [m²]."""
+        return float(self.mask.sum()) * self.dx * self.dy
+
+    def wall_faces(self) -> tuple[np.ndarray, np.ndarray]:
+        """Wall faces: (ny, nx+1) x-faces and (ny+1, nx) y-faces between inside and outside.
+
+        The box edges count as outside unless the rectangle is periodic in that direction.
+        """
+        m = self.mask
+        px, py = self.periodic
+        padded_x = np.concatenate([m[:, -1:] if px else np.zeros_like(m[:, :1]), m,
+                                   m[:, :1] if px else np.zeros_like(m[:, :1])], axis=1)  # fmt: skip
+        padded_y = np.concatenate([m[-1:, :] if py else np.zeros_like(m[:1, :]), m,
+                                   m[:1, :] if py else np.zeros_like(m[:1, :])], axis=0)  # fmt: skip
+        fx = padded_x[:, 1:] != padded_x[:, :-1]
+        fy = padded_y[1:, :] != padded_y[:-1, :]
+        return fx, fy
+
+    def perimeter(self) -> float:
+        """Length of the wall on the grid (staircase) [m]."""
+        fx, fy = self.wall_faces()
+        return float(fx.sum()) * self.dy + float(fy.sum()) * self.dx
