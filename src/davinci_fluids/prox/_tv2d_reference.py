@@ -144,10 +144,9 @@ def group_norms(g, scheme):
 def project(y, radius, scheme):
     """Projection onto ``{|q_group| ≤ radius}`` (and ``q ≥ 0`` for ``"upwind"``)."""
     if scheme == "upwind":
-        y = np.maximum(y, 0.0)
-    norms = group_norms(y, scheme) if scheme != "upwind" else np.sqrt(np.sum(y * y, axis=0))[None]
-    scale = radius / np.maximum(norms, radius)
-    scale = np.where(norms > radius, scale, 1.0)
+        y = np.maximum(y, 0.0)  # then group_norms is the plain norm of the 4 entries
+    norms = group_norms(y, scheme)
+    scale = np.where(norms > radius, radius / np.maximum(norms, 1e-300), 1.0)
     if scheme == "sym4":
         return y * np.repeat(scale, 2, axis=0)
     return y * scale
