@@ -677,6 +677,11 @@ def main(argv: list[str] | None = None) -> int:
             *glines,
             "",
             "### Notes on the peers\n",
+            "- ours: exact taut string, a linearised scan (fast on noisy data) that hands over "
+            "to the funnel (worst-case O(N)) where rescans outweigh progress; see "
+            "`src/davinci_fluids/prox/_taut_string_kernel.py`. Its funnel workspace is kept "
+            "between calls (per thread), so warm calls, as timed here, pay no page faults; the "
+            "first call at a new size pays them once (a few ms at N=1e6).",
             "- prox-tv's weighted `tv1w_1d` (taut string) is quadratic on (b): about 0.025 s at "
             "1e4 and 2.5 s at 1e5, so it is skipped at 1e6; its unweighted default (hybrid taut "
             "string) and `tvd_2017` stay linear. (prox-tv's `condat` and `linearizedtautstring` "

@@ -150,7 +150,12 @@ def psi_cells(velocity: np.ndarray, dx: float, *, periodic: bool = False) -> np.
 
 
 def psi_front_speed(
-    psi_before: np.ndarray, psi_after: np.ndarray, dt: float, dx: float, lo: int, hi: int,
+    psi_before: np.ndarray,
+    psi_after: np.ndarray,
+    dt: float,
+    dx: float,
+    lo: int,
+    hi: int,
     jump: float,
 ) -> float:
     """Speed of a ψ = 0 front inside the window of faces lo..hi−1, (PsiNormal) in weak form [m s⁻¹].

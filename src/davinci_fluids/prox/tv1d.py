@@ -93,7 +93,10 @@ def tv1d(
     Algorithm: taut string in mass coordinates.  With cumulative mass :math:`X_k` and
     cumulative momentum :math:`R_k = \sum_{j<k} m_j w_j`, the solution is the slope of the
     shortest path through the tube :math:`|y - R_k| \le \lambda_k` (Davies & Kovac; Grasmair).
-    The shortest path is built by the funnel algorithm, worst-case O(N).  A frictional wall is
+    The compiled kernel builds the shortest path with a linearised taut-string scan (fast on
+    noisy data) that hands over to the classical funnel where the scan would rescan too much,
+    with a global cap on rescanned work: worst-case O(N).  The readable twin is the plain funnel;
+    tests hold the two equal.  A frictional wall is
     a ghost cell of infinite mass moving at V: the path enters along a ray of slope V, whose
     first bend a min/max scan finds.  A periodic face is handled by its dual value
     :math:`s \in [-\lambda_p, \lambda_p]`: for fixed s the cycle is a chain with both ends of
