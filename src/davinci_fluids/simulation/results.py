@@ -103,16 +103,12 @@ def grid_plug_records(
                     else edge_position(u, x, dx, run.stop - 1, run.stop, n, periodic)
                 )
             plug_mass = float(np.sum(mass[cells]))
-            if np.isfinite(step_dt[j]) and not whole:
-                fr = (
-                    float(flux[j, run.stop % n if periodic else run.stop] - flux[j, run.start])
-                    / step_dt[j]
-                )
+            if np.isfinite(step_dt[j]):
+                # the plug's end faces; a whole periodic plug has the seam on both sides (net 0)
+                stop_face = run.stop % n if periodic else run.stop
+                fr = float(flux[j, stop_face] - flux[j, run.start]) / step_dt[j]
                 accel = (fr + float(np.sum(impulse[j, cells])) / step_dt[j]) / plug_mass
-            elif np.isfinite(step_dt[j]):
-                fr = float(flux[j, -1] - flux[j, 0]) / step_dt[j] if not periodic else 0.0
-                accel = (fr + float(np.sum(impulse[j, cells])) / step_dt[j]) / plug_mass
-            else:
+            else:  # t = 0: no step has acted yet
                 fr = accel = float("nan")
             width = right - left
             if periodic:  # report edges inside [a, b); a plug across the seam has left > right
