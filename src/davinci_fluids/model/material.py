@@ -108,11 +108,6 @@ class Forcing:
             bf = as_profile(self.body_force, ("x", "t"), "forcing.body_force")
             object.__setattr__(self, "body_force", None if bf.is_constant and bf.spec == 0 else bf)
 
-    @property
-    def time_dependent(self) -> bool:
-        """True when the body force varies in time."""
-        return self.body_force is not None and self.body_force.depends_on_time  # type: ignore[union-attr]
-
     def body_force_at(self, x: np.ndarray, t: float) -> np.ndarray:
         """f(x, t) [N m⁻³] (zeros without a body force)."""
         if self.body_force is None:

@@ -164,16 +164,6 @@ class Profile:
         """True when the profile is a plain number."""
         return self._evaluate is None  # type: ignore[attr-defined]
 
-    @property
-    def depends_on_time(self) -> bool:
-        """True unless the profile is constant or has no ``t`` variable in its text."""
-        if self.is_constant or "t" not in self.variables:
-            return False
-        if isinstance(self.spec, str):
-            tree = ast.parse(self.spec.strip(), mode="eval")
-            return any(isinstance(n, ast.Name) and n.id == "t" for n in ast.walk(tree))
-        return True
-
     def __call__(self, **values: np.ndarray | float) -> np.ndarray:
         """Evaluate, broadcasting the variables; always finite float64 or ConfigError."""
         shape = np.broadcast_shapes(*(np.shape(values[v]) for v in self.variables))
