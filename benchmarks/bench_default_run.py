@@ -1,11 +1,11 @@
-"""Time the default `davinci run` (the paper's example), cold and warm.
+"""Time the default `davinci run` (the paper's example) and the default duct run, cold and warm.
 
 Cold: an empty numba cache (NUMBA_CACHE_DIR set to a fresh folder), so every kernel is
 compiled; this is what a user pays on the very first run.  Warm: the same cache, second and
-later runs.  Each run is a separate process, timed from start to exit.  Writes the section
-"## Default run" of benchmarks/RESULTS.md.
+later runs.  Each run is a separate process, timed from start to exit.  Writes the sections
+"## Default run" and "## Default duct run" of benchmarks/RESULTS.md.
 
-    python benchmarks/bench_default_run.py [--repeats 3] [--no-write]
+    python benchmarks/bench_default_run.py [--repeats 3] [--no-write] [--only channel|duct]
 """
 
 from __future__ import annotations
@@ -20,15 +20,32 @@ import tempfile
 import time
 from pathlib import Path
 
-SECTION = "## Default run (`davinci run`)"
+from _common import write_section
+
+ROOT = Path(__file__).resolve().parents[1]
+#: name -> (section title, config argument (None: the built-in default), what it is, goal [s])
+CASES = {
+    "channel": (
+        "## Default run (`davinci run`)",
+        None,
+        "The built-in paper example (2000 cells, 200 implicit steps, 41 snapshots, NetCDF, CSV,"
+        " JSON and two figures)",
+        30.0,
+    ),
+    "duct": (
+        "## Default duct run (`davinci run examples/duct_paraboloid.toml`)",
+        str(ROOT / "examples" / "duct_paraboloid.toml"),
+        "The duct example (round duct, 64² grid, 3 228 cells inside, 100 certified implicit"
+        " steps at relative gap 1e-8, 11 snapshots, NetCDF, CSV, JSON and two figures)",
+        120.0,
+    ),
+}
 
 
-def timed_run(env: dict[str, str], out: Path) -> float:
+def timed_run(env: dict[str, str], out: Path, config: str | None = None) -> float:
     start = time.perf_counter()
-    subprocess.run(
-        [sys.executable, "-m", "davinci_fluids", "run", "--out", str(out), "--quiet"],
-        check=True, env=env, capture_output=True,
-    )  # fmt: skip
+    cmd = [sys.executable, "-m", "davinci_fluids", "run", *([config] if config else [])]
+    subprocess.run([*cmd, "--out", str(out), "--quiet"], check=True, env=env, capture_output=True)
     return time.perf_counter() - start
 
 
@@ -45,23 +62,18 @@ def cpu_model() -> str:
     return platform.processor()
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--no-write", action="store_true")
-    args = parser.parse_args()
+def measure(case: str, repeats: int) -> str:
+    """The RESULTS.md section of one case."""
+    _, config, what, goal = CASES[case]
     with tempfile.TemporaryDirectory() as tmp:
         env = {**os.environ, "NUMBA_CACHE_DIR": str(Path(tmp) / "numba-cache")}
-        cold = timed_run(env, Path(tmp) / "cold")
-        warm = sorted(timed_run(env, Path(tmp) / f"warm{i}") for i in range(args.repeats))
-        imports = sorted(timed_import(env) for _ in range(args.repeats))
+        cold = timed_run(env, Path(tmp) / "cold", config)
+        warm = sorted(timed_run(env, Path(tmp) / f"warm{i}", config) for i in range(repeats))
+        imports = sorted(timed_import(env) for _ in range(repeats))
     load = os.getloadavg()[0]
     lines = [
-        SECTION,
-        "",
-        "The built-in paper example (2000 cells, 200 implicit steps, 41 snapshots, NetCDF, CSV,"
-        " JSON and two figures), one process per run, wall time from start to exit"
-        " (`benchmarks/bench_default_run.py`). Goal: under 30 s including compilation.",
+        f"{what}, one process per run, wall time from start to exit"
+        f" (`benchmarks/bench_default_run.py`). Goal: under {goal:.0f} s including compilation.",
         "",
         f"- date: {dt.datetime.now(dt.UTC):%Y-%m-%d %H:%M} UTC; CPU: {cpu_model()}; cores: {os.cpu_count()}",
         f"- Python {platform.python_version()}; load average at the end: {load:.2f}",
@@ -69,24 +81,26 @@ def main() -> None:
         "| run | wall time [s] |",
         "|---|---:|",
         f"| cold (empty numba cache: compiles every kernel) | {cold:.1f} |",
-        f"| warm (median of {args.repeats}) | {warm[len(warm) // 2]:.1f} |",
+        f"| warm (median of {repeats}) | {warm[len(warm) // 2]:.1f} |",
         f"| of which `import davinci_fluids.api` (median) | {imports[len(imports) // 2]:.1f} |",
         "",
-        f"Goal (< 30 s cold): {'PASS' if cold < 30 else 'FAIL'}.",
+        f"Goal (< {goal:.0f} s cold): {'PASS' if cold < goal else 'FAIL'}.",
         "",
     ]
-    text = "\n".join(lines)
-    print(text)
-    if not args.no_write:
-        path = Path(__file__).with_name("RESULTS.md")
-        current = path.read_text() if path.exists() else "# Benchmark results\n\n"
-        if SECTION in current:
-            head, rest = current.split(SECTION, 1)
-            nxt = rest.find("\n## ")
-            current = head + text + (rest[nxt + 1 :] if nxt >= 0 else "")
-        else:
-            current = current.rstrip() + "\n\n" + text
-        path.write_text(current)
+    return "\n".join(lines)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--no-write", action="store_true")
+    parser.add_argument("--only", choices=sorted(CASES))
+    args = parser.parse_args()
+    for case in [args.only] if args.only else list(CASES):
+        text = measure(case, args.repeats)
+        print(CASES[case][0] + "\n\n" + text)
+        if not args.no_write:
+            write_section(CASES[case][0], text, Path(__file__).with_name("RESULTS.md"))
 
 
 if __name__ == "__main__":

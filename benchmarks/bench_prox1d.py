@@ -41,7 +41,6 @@ import gc
 import importlib.metadata as md
 import os
 import platform
-import re
 import sys
 import time
 from collections.abc import Callable
@@ -49,6 +48,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from _common import cpu_snapshot, other_load, write_section
 
 SECTION = "## 1D proximal operator (tv1d)"
 HERE = Path(__file__).resolve().parent
@@ -554,40 +554,6 @@ def machine_info() -> str:
     return "\n".join(lines)
 
 
-def _cpu_snapshot() -> tuple[float, float, float]:
-    """(machine busy CPU seconds, this process's CPU seconds, wall) for a load estimate."""
-    busy = float("nan")
-    try:
-        f = Path("/proc/stat").read_text().splitlines()[0].split()[1:]
-        v = [int(x) for x in f]
-        # user nice system idle iowait irq softirq steal
-        busy = (v[0] + v[1] + v[2] + v[5] + v[6]) / os.sysconf("SC_CLK_TCK")
-    except (OSError, ValueError, IndexError):
-        pass
-    t = os.times()
-    return busy, t.user + t.system, time.perf_counter()
-
-
-def other_load(a: tuple[float, float, float], b: tuple[float, float, float]) -> float:
-    """Average number of cores that OTHER processes kept busy between two snapshots."""
-    wall = b[2] - a[2]
-    return max(0.0, ((b[0] - a[0]) - (b[1] - a[1])) / wall) if wall > 0 else float("nan")
-
-
-def write_section(text: str, path: Path = RESULTS) -> None:
-    body = f"{SECTION}\n\n{text.strip()}\n"
-    if path.exists():
-        old = path.read_text()
-        pat = re.compile(rf"^{re.escape(SECTION)}\s*$.*?(?=^## |\Z)", re.M | re.S)
-        if pat.search(old):
-            new = pat.sub(lambda _m: body + "\n", old, count=1)
-        else:
-            new = old.rstrip() + "\n\n" + body
-    else:
-        new = "# Benchmark results\n\n" + body
-    path.write_text(new.rstrip() + "\n")
-
-
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument(
@@ -619,12 +585,12 @@ def main(argv: list[str] | None = None) -> int:
     info = machine_info()
     print(info, flush=True)
     t0 = time.perf_counter()
-    snap0 = _cpu_snapshot()
+    snap0 = cpu_snapshot()
     rows, cums, kkts, cross = bench(
         sizes, args.max_call_s, args.budget_s, log=lambda s: print(s, flush=True)
     )
     wall = time.perf_counter() - t0
-    others = other_load(snap0, _cpu_snapshot())
+    others = other_load(snap0, cpu_snapshot())
     md_table = table(rows, cums, sizes)
     kk = [
         "| data | weights | " + " | ".join(f"N={fmt_n(n)}" for n in sizes) + " |",
@@ -705,7 +671,7 @@ def main(argv: list[str] | None = None) -> int:
             file=sys.stderr,
         )
     if not (args.quick or args.no_write):
-        write_section(text, args.results)
+        write_section(SECTION, text, args.results)
         print(f"wrote section '{SECTION}' of {args.results}")
     return 0
 

@@ -10,6 +10,7 @@ import time
 import numpy as np
 import pytest
 import xarray as xr
+from cli_helpers import davinci, write
 
 from davinci_fluids.cli import main
 
@@ -33,19 +34,6 @@ t_end = 0.05
 dt = 1e-3
 snapshots = 6
 """
-
-
-def davinci(*args, cwd=None, timeout=120):
-    return subprocess.run(
-        [sys.executable, "-m", "davinci_fluids", *args],
-        capture_output=True, text=True, cwd=cwd, timeout=timeout,
-    )  # fmt: skip
-
-
-def write(tmp_path, text, name="case.toml"):
-    path = tmp_path / name
-    path.write_text(text)
-    return path
 
 
 def test_run_end_to_end(tmp_path):

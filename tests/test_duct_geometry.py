@@ -53,10 +53,27 @@ def test_mask_from_npy_and_png(tmp_path):
         (lambda: Duct.rectangle(cells=(2, 10)), "geometry.cells"),
         (lambda: Duct.rectangle(x=(1, 0)), "geometry.x"),
         (lambda: Duct((0, 1), (0, 1), np.ones((4, 4), bool), periodic=(True, False), shape="disk"),
-         "walls.periodic"),
+         "geometry.periodic"),
         (lambda: Duct.from_mask("nowhere.npy"), "file not found"),
     ],
 )  # fmt: skip
 def test_bad_sections_are_refused(build, key):
     with pytest.raises(ConfigError, match=key):
         build()
+
+
+def test_staircase_wall_length_converges_to_the_true_perimeter():
+    """The staircase of a digitised disk is 8R long; the corrected wall length is 2πR."""
+    errors = []
+    for n in (32, 64, 128, 256):
+        disk = Duct.disk(1.0, (n, n))
+        assert disk.perimeter() == pytest.approx(8.0)  # the uncorrected staircase
+        errors.append(abs(disk.wall_length() / (2 * np.pi) - 1))
+    assert errors[-1] < 1e-4 and all(b < a for a, b in zip(errors, errors[1:], strict=False))
+    ring = Duct.annulus(1.0, 0.5, (128, 128))
+    assert ring.wall_length() == pytest.approx(3 * np.pi, rel=1e-3)
+    # the same disk given as a pixel mask: normals from the smoothed mask, within 0.5 %
+    mask = Duct.from_mask(Duct.disk(1.0, (256, 256)).mask, (-1, 1), (-1, 1))
+    assert mask.wall_length() == pytest.approx(2 * np.pi, rel=5e-3)
+    box = Duct.rectangle((0, 2), (0, 1), (8, 4))
+    assert box.wall_length() == pytest.approx(6.0)

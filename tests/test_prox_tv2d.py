@@ -27,8 +27,8 @@ def centres(n, half_width=1.0):
     return np.meshgrid(x, x, indexing="ij")
 
 
-def random_setup(rng, scheme, walls):
-    n0, n1 = rng.integers(3, 9, size=2)
+def random_setup(rng, scheme, walls, periodic=(False, False)):
+    n0, n1 = rng.integers(1, 9, size=2) if any(periodic) else rng.integers(3, 9, size=2)
     w = rng.normal(size=(n0, n1))
     lam = rng.uniform(0.0, 1.5, size=(n0, n1))
     mass = rng.uniform(0.5, 2.0, size=(n0, n1))
@@ -37,7 +37,7 @@ def random_setup(rng, scheme, walls):
     kw = {}
     if walls:
         kw = dict(wall_weight=rng.uniform(0, 1, (n0, n1)), wall_value=rng.normal(size=(n0, n1)))
-    s = _Setup(w, lam, mass, mask, kw.get("wall_weight"), kw.get("wall_value"), scheme)
+    s = _Setup(w, lam, mass, mask, kw.get("wall_weight"), kw.get("wall_value"), scheme, periodic)
     return s, _reference_problem(s)
 
 
@@ -47,12 +47,16 @@ def feasible_dual(rng, s, prob):
 
 
 # --------------------------------------------------------------------------- kernel = twin
+PERIODIC = [(False, False), (True, False), (False, True), (True, True)]
+
+
+@pytest.mark.parametrize("periodic", PERIODIC)
 @pytest.mark.parametrize("walls", [False, True])
 @pytest.mark.parametrize("scheme", SCHEMES)
-def test_kernels_equal_their_twins(scheme, walls):
-    rng = np.random.default_rng(hash((scheme, walls)) % 2**32)
-    for _ in range(20):
-        s, prob = random_setup(rng, scheme, walls)
+def test_kernels_equal_their_twins(scheme, walls, periodic):
+    rng = np.random.default_rng(abs(hash((scheme, walls, periodic))) % 2**32)
+    for _ in range(10):
+        s, prob = random_setup(rng, scheme, walls, periodic)
         q = feasible_dual(rng, s, prob)
         q_old = feasible_dual(rng, s, prob)
         # adjoint
@@ -87,6 +91,65 @@ def test_kernels_equal_their_twins(scheme, walls):
         assert t == rt
         np.testing.assert_allclose(kq, rq, atol=1e-12)
         np.testing.assert_allclose(kz, rz, atol=1e-12)
+
+
+@pytest.mark.parametrize("periodic", PERIODIC)
+@pytest.mark.parametrize("walls", [False, True])
+def test_fused_upwind_kernels_equal_their_twins(walls, periodic):
+    """The two-pass upwind iteration and its gap kernel against ``fista_step``/``gap_terms``."""
+    rng = np.random.default_rng(abs(hash((walls, periodic, "fused"))) % 2**32)
+    for _ in range(15):
+        s, prob = random_setup(rng, "upwind", walls, periodic)
+        q = feasible_dual(rng, s, prob)
+        q_old = feasible_dual(rng, s, prob)
+        # gap at a random primal (0 outside, as the solver keeps it)
+        u = rng.normal(size=s.shape) * s.inside
+        got = K.upwind_gap(u, s.w, s.mass, s.radius, s.fx, s.fy, q, s.walls, s.cw, s.vw, s.span)
+        np.testing.assert_allclose(got, R.gap_terms(prob, u, q), rtol=1e-12, atol=1e-12)
+        # update pass: u(q) and the extrapolated primal
+        z, z_old = R.apply_KT(prob, q), R.apply_KT(prob, q_old)
+        uq = np.where(s.inside_bool, s.w - z_old / s.mass, 0.0)  # u(q_old)
+        uy = np.zeros(s.shape)
+        K.upwind_update(q, s.w, s.mass, uq, uy, 0.3, s.walls, s.span)
+        u_q = (prob.w - z / prob.mass) * prob.inside
+        np.testing.assert_allclose(uq, u_q, atol=1e-12)
+        zy = z + 0.3 * (z - z_old)
+        np.testing.assert_allclose(uy, (prob.w - zy / prob.mass) * prob.inside, atol=1e-12)
+        # 5 iterations with restarts from (q, q_old) and momentum t = 1.7
+        tau = 1.0 / s.lipschitz
+        t0 = 1.7
+        beta0 = (t0 - 1.0) / (0.5 * (1.0 + np.sqrt(1.0 + 4.0 * t0 * t0)))
+        uq = np.where(s.inside_bool, s.w - z_old / s.mass, 0.0)
+        K.upwind_update(q, s.w, s.mass, uq, uy, beta0, s.walls, s.span)
+        kq, kqo = q.copy(), q_old.copy()
+        t, beta, kq, kqo = K.fista_upwind(s.w, s.mass, s.radius, s.fx, s.fy, s.walls, s.cw,
+                                          s.vw, s.span, kq, kqo, uq, uy, tau, t0, beta0,
+                                          5)  # fmt: skip
+        rq, rqo, rz, rzo, rt = q, q_old, z, z_old, t0
+        for _ in range(5):
+            t_new = 0.5 * (1.0 + np.sqrt(1.0 + 4.0 * rt * rt))
+            b = (rt - 1.0) / t_new
+            q_new, z_new, restart = R.fista_step(prob, rq, rqo, rz, rzo, b, tau)
+            rqo, rzo, rq, rz = rq, rz, q_new, z_new
+            rt = 1.0 if restart > 0 else t_new
+        assert t == pytest.approx(rt, rel=1e-14)
+        np.testing.assert_allclose(kq, rq, atol=1e-11)
+        np.testing.assert_allclose(kqo, rqo, atol=1e-11)
+        np.testing.assert_allclose(uq, (prob.w - rz / prob.mass) * prob.inside, atol=1e-11)
+
+
+@pytest.mark.parametrize("periodic", PERIODIC)
+def test_label_regions_equals_its_twin(periodic):
+    rng = np.random.default_rng(abs(hash(periodic)) % 2**32)
+    for _ in range(20):
+        s, prob = random_setup(rng, "upwind", False, periodic)
+        u = np.round(rng.normal(size=s.shape), 1) * s.inside
+        for delta in (0.0, 0.1, 0.5):
+            labels = np.empty(s.shape, dtype=np.int64)
+            k = K.label_regions(u, s.inside, s.fx, s.fy, delta, labels)
+            ref, k_ref = R.label_regions(u, s.inside_bool, prob.fx, prob.fy, delta)
+            assert k == k_ref
+            np.testing.assert_array_equal(labels, ref)
 
 
 def test_reference_solver_loop_matches_tv2d():
@@ -330,3 +393,114 @@ def test_plugs_are_exactly_uniform_after_polish():
 def test_bad_input_is_refused(kwargs, message):
     with pytest.raises(ValueError, match=message):
         tv2d(**kwargs)
+
+
+# --------------------------------------------------------------------------- periodic
+def test_periodic_translation_invariance_and_momentum():
+    """A doubly periodic problem commutes with shifts, and free walls keep the momentum."""
+    rng = np.random.default_rng(21)
+    w = rng.normal(size=(10, 12))
+    mass = rng.uniform(0.5, 2.0, (10, 12))
+    lam = rng.uniform(0.2, 0.8, (10, 12))
+    kw = dict(tol=1e-11, periodic=(True, True))
+    u, info = tv2d(w, lam, mass=mass, **kw)
+    assert info.converged
+    assert np.sum(mass * u) == pytest.approx(np.sum(mass * w), abs=1e-9)
+    shift = (3, -5)
+    us, _ = tv2d(np.roll(w, shift, (0, 1)), np.roll(lam, shift, (0, 1)),
+                 mass=np.roll(mass, shift, (0, 1)), **kw)  # fmt: skip
+    np.testing.assert_allclose(us, np.roll(u, shift, (0, 1)), atol=1e-5)
+    # without periodicity the shifted problem is a different one
+    un, _ = tv2d(np.roll(w, shift, (0, 1)), np.roll(lam, shift, (0, 1)),
+                 mass=np.roll(mass, shift, (0, 1)), tol=1e-11)  # fmt: skip
+    assert np.abs(un - np.roll(u, shift, (0, 1))).max() > 1e-3
+
+
+def test_periodic_equals_the_tiled_problem():
+    """Two periods side by side along a periodic axis have the tiled solution."""
+    rng = np.random.default_rng(22)
+    w = rng.normal(size=(7, 6))
+    lam = rng.uniform(0.2, 0.8, (7, 6))
+    u, info = tv2d(w, lam, tol=1e-11, periodic=(True, False))
+    assert info.converged
+    u2, info2 = tv2d(np.tile(w, (2, 1)), np.tile(lam, (2, 1)), tol=1e-11, periodic=(True, False))
+    assert info2.converged
+    np.testing.assert_allclose(u2, np.tile(u, (2, 1)), atol=1e-5)
+
+
+def test_periodic_channel_with_frictional_side_walls():
+    """Periodic along x, frictional walls at the y edges only: x-invariant data stays x-invariant,
+    and a mask-free periodic axis has no wall faces."""
+    n0, n1 = 8, 10
+    y = (np.arange(n1) + 0.5) / n1
+    w = np.tile(1.0 + np.sin(np.pi * y), (n0, 1))
+    u, info = tv2d(w, 0.05, wall_weight=0.2, wall_value=0.0, tol=1e-10, periodic=(True, False))
+    assert info.converged
+    np.testing.assert_allclose(u, np.tile(u[:1], (n0, 1)), atol=1e-5)
+    s = _Setup(w, 0.05, None, None, 0.2, 0.0, "upwind", (True, False))
+    assert not s.cw[:2].any()  # no E/W wall faces
+    assert s.cw[2][:, -1].all() and s.cw[3][:, 0].all()
+    # the walls take momentum out
+    assert u.sum() < w.sum()
+
+
+def test_periodic_multilevel_and_odd_sizes():
+    """The coarse-to-fine start handles periodic axes (odd periodic sizes are not coarsened)."""
+    rng = np.random.default_rng(23)
+    for shape in [(64, 48), (66, 33)]:
+        w = rng.normal(size=shape)
+        kw = dict(tol=1e-8, periodic=(True, True), polish=False)
+        a, ia = tv2d(w, 0.5, **kw)
+        b, ib = tv2d(w, 0.5, multilevel=False, **kw)
+        assert ia.converged and ib.converged
+        np.testing.assert_allclose(a, b, atol=3e-3)
+    assert ia.levels == 0  # 33 is odd along a periodic axis
+
+
+# --------------------------------------------------------------------------- multilevel
+def test_multilevel_start_is_feasible_and_agrees():
+    rng = np.random.default_rng(24)
+    n = 64
+    X, Y = centres(n)
+    mask = X**2 + Y**2 <= 0.9
+    w = np.where(mask, (X**2 + Y**2 <= 0.2) + 0.1 * rng.normal(size=(n, n)), 0.0)
+    kw = dict(mask=mask, wall_weight=0.02, wall_value=0.1, tol=1e-7)
+    a, ia = tv2d(w, 0.1, **kw)
+    b, ib = tv2d(w, 0.1, multilevel=False, **kw)
+    assert ia.converged and ib.converged and ia.levels >= 1
+    # both certified: ½‖a − b‖²_M ≤ 2(gap_a + gap_b)
+    assert 0.5 * np.sum((a - b)[mask] ** 2) <= 2 * (ia.gap_abs + ib.gap_abs) + 1e-12
+    s = _Setup(w, 0.1, None, mask, 0.02, 0.1, "upwind")
+    from davinci_fluids.prox.tv2d import _coarsen, _prolong
+
+    c = _coarsen(s)
+    assert c.shape == (32, 32)
+    assert c.mass.sum() == pytest.approx(s.mass[mask].sum() + (~c.inside_bool).sum())
+    qc = feasible_dual(rng, c, None)
+    q = _prolong(s, c, qc)
+    prob = _reference_problem(s)
+    np.testing.assert_allclose(R.project_all(prob, q), q, atol=1e-14)
+
+
+def test_in_loop_polish_certificate_is_honest():
+    """A solve stopped by the in-loop polish reports the true gap of the returned pair."""
+    n = 48
+    h = 2.0 / n
+    chi = cell_average(lambda x, y: x * x + y * y <= 0.16, n)
+    X, Y = centres(n)
+    mask = X**2 + Y**2 <= 0.81
+    w = np.where(mask, chi, 0.0)
+    u, info = tv2d(w, 0.05 / h, mask=mask, wall_weight=0.01, wall_value=0.02, tol=1e-8)
+    assert info.converged and info.polished
+    assert "by the plug polish" in info.message
+    s = _Setup(w, 0.05 / h, None, mask, 0.01, 0.02, "upwind")
+    prob = _reference_problem(s)
+    q = info.dual
+    np.testing.assert_allclose(R.project_all(prob, q), q, atol=1e-14)
+    ui = np.where(mask, u, 0.0)
+    primal = 0.5 * np.sum(((ui - w) ** 2)[mask]) + R.tv_value(prob, ui)
+    kt = R.apply_KT(prob, q)
+    b = np.concatenate([np.zeros((4, n, n)), np.broadcast_to(s.vw, (4, n, n)) * (s.cw > 0)])
+    dual = np.sum((w * kt)[mask]) - 0.5 * np.sum((kt**2)[mask]) - np.sum(b * q)
+    assert (primal - dual) / primal <= 1e-8
+    assert primal - dual == pytest.approx(info.gap_abs, rel=1e-5, abs=1e-12)

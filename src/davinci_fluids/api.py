@@ -2,37 +2,91 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import xarray as xr
 
 from davinci_fluids._version import __version__
-from davinci_fluids.analysis.growth import fit_growth
+from davinci_fluids.analysis.growth import fit_growth, fit_growth_2d
 from davinci_fluids.errors import ConfigError
 from davinci_fluids.geometry.channel import Channel, Wall
+from davinci_fluids.geometry.duct import Duct, load_mask
 from davinci_fluids.io.config import Config, config_to_toml, parse_config
 from davinci_fluids.model.material import DaVinciMaterial, Forcing
 from davinci_fluids.model.profiles import as_profile
 from davinci_fluids.simulation.front_tracking import FrontTrackingSimulation
 from davinci_fluids.simulation.simulation import Simulation
 from davinci_fluids.solvers.channel_grid import ChannelGridSolver
+from davinci_fluids.solvers.duct import DuctSolver
+
+DEFAULT_CHANNEL_X = (-1.0, 1.0)
+DEFAULT_CHANNEL_CELLS = 400
+DEFAULT_DUCT_CELLS = (64, 64)
+DEFAULT_TOLERANCE = 1e-8
+DEFAULT_MAX_ITER = 200_000
 
 
 def _wall(cfg, side: str) -> Wall:
     return Wall(type=cfg.type, friction=cfg.friction, velocity=cfg.velocity, side=side)
 
 
-def build_model(config: Config) -> tuple[DaVinciMaterial, Forcing, Channel]:
+def build_duct(config: Config) -> Duct:
+    """The cross-section of a ``kind = "duct"`` config."""
+    g = config.geometry
+    wall_cfg, _ = config.walls.resolved()
+    wall = Wall(type=wall_cfg.type, friction=wall_cfg.friction, velocity=wall_cfg.velocity,
+                side="duct")  # fmt: skip
+    cells = tuple(g.cells) if g.cells is not None else DEFAULT_DUCT_CELLS
+    shape = g.shape or "rectangle"
+    center = tuple(g.center) if g.center is not None else (0.0, 0.0)
+    if shape == "rectangle":
+        return Duct.rectangle(g.x or (0.0, 1.0), g.y or (0.0, 1.0), cells, wall=wall,
+                              periodic=tuple(g.periodic or (False, False)))  # fmt: skip
+    if shape == "disk":
+        return Duct.disk(g.radius, cells, center=center, wall=wall)
+    if shape == "annulus":
+        return Duct.annulus(g.radius, g.inner_radius, cells, center=center, wall=wall)
+    mask = load_mask(g.mask)
+    if g.cells is not None and cells != (mask.shape[1], mask.shape[0]):
+        raise ConfigError(
+            "geometry.cells",
+            f"the mask {g.mask} has [nx, ny] = [{mask.shape[1]}, {mask.shape[0]}] cells, "
+            f"got {list(cells)} (leave cells out for a mask)",
+        )
+    return Duct.from_mask(mask, g.x or (0.0, 1.0), g.y or (0.0, 1.0), wall=wall)
+
+
+def build_model(config: Config) -> tuple[DaVinciMaterial, Forcing, Channel | Duct]:
     """The model and domain objects a config describes (validated on construction)."""
     m = config.material
+    coords = ("x", "y") if config.geometry.kind == "duct" else ("x",)
     material = DaVinciMaterial(
-        density=m.density, normal_stress=m.normal_stress, friction=m.friction
+        density=m.density, normal_stress=m.normal_stress, friction=m.friction,
+        coordinates=coords,
+    )  # fmt: skip
+    forcing = Forcing(
+        gravity=config.forcing.gravity, body_force=config.forcing.body_force, coordinates=coords
     )
-    forcing = Forcing(gravity=config.forcing.gravity, body_force=config.forcing.body_force)
+    if config.geometry.kind == "duct":
+        duct = build_duct(config)
+        inside = duct.mask
+        X, Y = np.meshgrid(duct.x_centers, duct.y_centers)
+        X, Y = X[inside], Y[inside]
+        # evaluate every profile once on the grid, so bad expressions fail before any run
+        material.density_at(X, Y)
+        material.normal_stress_at(X, Y)
+        forcing.body_force_at(X, 0.0, Y)
+        forcing.body_force_at(X, config.run.t_end, Y)
+        duct.wall.velocity_at(0.0)
+        duct.wall.velocity_at(config.run.t_end)
+        return material, forcing, duct
     left, right = config.walls.resolved()
-    a, b = config.geometry.x
-    channel = Channel(a, b, config.geometry.cells, _wall(left, "left"), _wall(right, "right"))
+    a, b = config.geometry.x or DEFAULT_CHANNEL_X
+    cells = config.geometry.cells if config.geometry.cells is not None else DEFAULT_CHANNEL_CELLS
+    channel = Channel(a, b, cells, _wall(left, "left"), _wall(right, "right"))
     # evaluate every profile once on the grid, so bad expressions fail before any run
     material.density_at(channel.faces)
     material.normal_stress_at(channel.faces)
@@ -59,21 +113,59 @@ def build_simulation(
         "davinci_fluids_version": __version__,
     }
     run = config.run
+    v0 = config.initial.resolved(config.geometry.kind)
     if run.method == "fronts":
         return FrontTrackingSimulation(
-            material, forcing, channel, config.initial.velocity, t_end=run.t_end,
+            material, forcing, channel, v0, t_end=run.t_end,
             snapshots=run.snapshots, provenance=provenance,
         )  # fmt: skip
-    solver = ChannelGridSolver(material, forcing, channel)
+    if isinstance(channel, Duct):
+        solver = DuctSolver(
+            material, forcing, channel,
+            tolerance=run.tolerance if run.tolerance is not None else DEFAULT_TOLERANCE,
+            max_iter=run.max_iter if run.max_iter is not None else DEFAULT_MAX_ITER,
+        )  # fmt: skip
+    else:
+        solver = ChannelGridSolver(material, forcing, channel)
     return Simulation(
-        solver, config.initial.velocity, t_end=run.t_end, dt=run.dt, snapshots=run.snapshots,
+        solver, v0, t_end=run.t_end, dt=run.dt, snapshots=run.snapshots,
         checkpoint_dir=checkpoint_dir, checkpoint_every=run.checkpoint_every, progress=progress,
         provenance=provenance,
     )  # fmt: skip
 
 
+def _summarize_duct(ds: xr.Dataset, config: Config) -> list[dict[str, Any]]:
+    from davinci_fluids.simulation.results_duct import plug_records
+
+    material, _, duct = build_model(config)
+    v0 = as_profile(config.initial.resolved("duct"), ("x", "y"), "initial.velocity")
+    events = [tuple(e) for e in json.loads(ds.attrs.get("events", "[]"))]
+    extent = max(duct.x[1] - duct.x[0], duct.y[1] - duct.y[0])
+    return fit_growth_2d(
+        plug_records(ds), events,
+        initial=lambda x, y: v0(x=x, y=y), traction=material.traction_at,
+        density=material.density_at, cell_size=duct.dx, extent=extent,
+    )  # fmt: skip
+
+
 def summarize(ds: xr.Dataset, config: Config) -> dict[str, Any]:
     """summary.json: growth-law fits per plug, with the analytic values where they exist."""
+    if config.geometry.kind == "duct":
+        events = [tuple(e) for e in json.loads(ds.attrs.get("events", "[]"))]
+        gaps = ds.step_gap.values
+        return {
+            "method": "duct",
+            "status": ds.attrs.get("status"),
+            "t_end": float(ds.time.values[-1]),
+            "snapshots": int(ds.sizes["time"]),
+            "steps": int(gaps.size),
+            "max_step_gap": float(gaps.max()) if gaps.size else None,
+            "tolerance": float(ds.attrs["tolerance"]),
+            "mean_iterations": float(ds.step_iterations.values.mean()) if gaps.size else None,
+            "plugs": _summarize_duct(ds, config),
+            "events": [list(e[:2]) + [list(e[2])] for e in events],
+            "version": __version__,
+        }
     material, _, channel = build_model(config)
     rows = [
         {
@@ -82,10 +174,8 @@ def summarize(ds: xr.Dataset, config: Config) -> dict[str, Any]:
         }
         for i in range(ds.sizes.get("plug_record", 0))
     ]
-    import json
-
     events = [tuple(e) for e in json.loads(ds.attrs.get("events", "[]"))]
-    v0 = as_profile(config.initial.velocity, ("x",), "initial.velocity")
+    v0 = as_profile(config.initial.resolved("channel"), ("x",), "initial.velocity")
     fits = fit_growth(
         rows, events,
         initial=lambda x: v0(x=x), traction=material.traction_at, density=material.density_at,

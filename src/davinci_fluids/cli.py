@@ -58,9 +58,17 @@ def _validate(args) -> int:
     from davinci_fluids.api import build_simulation
 
     config = _load(args.config)
-    build_simulation(config)  # builds every object: profiles evaluated, solver checks
+    sim = build_simulation(config)  # builds every object: profiles evaluated, solver checks
+    solver = getattr(sim, "solver", None)
+    if getattr(solver, "name", "") == "duct":
+        nx, ny = solver.duct.cells
+        domain = f"duct {solver.duct.shape}, {nx}x{ny} grid, {int(solver.mask.sum())} cells inside"
+    else:
+        channel = sim.channel if solver is None else solver.channel
+        domain = f"channel, {channel.cells} cells"
     print(
-        f"{args.config}: valid ({config.geometry.cells} cells, method {config.run.method}, t_end {config.run.t_end:g} s)"
+        f"{args.config}: valid ({domain}, method {config.run.method}, "
+        f"t_end {config.run.t_end:g} s)"
     )
     return 0
 
@@ -133,10 +141,18 @@ def _print_summary(ds, out: Path, elapsed: float) -> None:
     print(
         f"davinci: {ds.attrs.get('method')} run to t = {float(ds.time[-1]):.6g} s in {elapsed:.1f} s -> {out}/"
     )
+    if summary.get("method") == "duct" and summary.get("steps"):
+        print(
+            f"  {summary['steps']} steps, every one certified: max relative gap "
+            f"{summary['max_step_gap']:.2e} <= tolerance {summary['tolerance']:.0e} "
+            f"({summary['mean_iterations']:.0f} iterations per step on average)"
+        )
     for p in summary["plugs"]:
         line = f"  plug {p['plug_id']} ({p['kind']}): {p['size']} ~ {p['fit_prefactor']:.4g} t^{p['fit_exponent']:.4f}"
         if p["analytic_prefactor"] is not None:
             line += f"  (analytic {p['analytic_prefactor']:.4g} t^{p['analytic_exponent']:.4f})"
+        elif p["analytic_exponent"] is not None:
+            line += f"  (analytic exponent {p['analytic_exponent']:.4f})"
         print(line)
 
 

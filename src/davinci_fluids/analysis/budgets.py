@@ -35,6 +35,18 @@ BUDGET_VARIABLES = {
     "dissipation_numerical": ("cumulative numerical dissipation of implicit Euler", "J m-2"),
 }
 
+#: the same series for a duct, per unit length of duct (integrals over the cross-section)
+BUDGET_VARIABLES_2D = {
+    "momentum": ("total momentum per unit length ∫ρv dA", "kg s-1"),
+    "kinetic_energy": ("kinetic energy per unit length ∫½ρv² dA", "J m-1"),
+    "impulse_forcing": ("cumulative impulse of gravity and body force", "kg s-1"),
+    "impulse_walls": ("cumulative impulse of wall friction", "kg s-1"),
+    "work_forcing": ("cumulative work of gravity and body force", "J m-1"),
+    "work_walls": ("cumulative work of moving walls", "J m-1"),
+    "dissipation_friction": ("cumulative Coulomb friction dissipation", "J m-1"),
+    "dissipation_numerical": ("cumulative numerical dissipation of implicit Euler", "J m-1"),
+}
+
 
 @dataclass
 class Budget:
@@ -88,6 +100,32 @@ class Budget:
             self.work_walls += float(v_right * flux[-1] - v_left * flux[0])
         self.dissipation_friction += dissipation
         self.dissipation_numerical += float(0.5 * np.sum(mass * (after - before) ** 2))
+
+    def add_step_terms(
+        self,
+        after: np.ndarray,
+        mass: np.ndarray,
+        impulse: np.ndarray,
+        *,
+        wall_impulse: float,
+        wall_work: float,
+        dissipation: float,
+        numerical: float,
+    ) -> None:
+        """Accumulate one step whose wall and friction terms the solver computed (the duct).
+
+        Same identities as :meth:`add_step`; the duct solver evaluates the wall impulse
+        Σ(−q_wall), the wall work V_w·(wall impulse) and the Coulomb dissipation
+        ⟨K u − b, q⟩ from the dual of its step (:mod:`davinci_fluids.solvers.duct`).
+        """
+        self.momentum = float(np.sum(mass * after))
+        self.kinetic_energy = float(0.5 * np.sum(mass * after**2))
+        self.impulse_forcing += float(np.sum(impulse))
+        self.work_forcing += float(np.sum(after * impulse))
+        self.impulse_walls += float(wall_impulse)
+        self.work_walls += float(wall_work)
+        self.dissipation_friction += float(dissipation)
+        self.dissipation_numerical += float(numerical)
 
 
 def momentum_residual(budget: Budget, initial: Budget) -> float:

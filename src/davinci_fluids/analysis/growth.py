@@ -120,23 +120,27 @@ def fit_growth(
                 if degenerate
                 else (1.0 / 3.0, float(np.cbrt(3 * tr / (2 * rho * c2))))
             )
-        slope, intercept = np.polyfit(np.log(t), np.log(size), 1)
-        results.append(
-            {
-                "plug_id": pid,
-                "kind": "wall" if at_wall else "interior",
-                "origin": float(origin),
-                "size": measure,
-                "fit_exponent": float(slope),
-                "fit_prefactor": float(np.exp(intercept)),
-                "fit_points": int(len(use)),
-                "fit_time_range": [float(t[0]), float(t[-1])],
-                "analytic_exponent": analytic[0],
-                "analytic_prefactor": analytic[1],
-                "analytic_law": _LAWS["wall" if at_wall else "interior"] if analytic[0] else None,
-            }
-        )
+        law = _LAWS["wall" if at_wall else "interior"] if analytic[0] else None
+        results.append(_fit_record(pid, at_wall, float(origin), measure, t, size, analytic, law))
     return results
+
+
+def _fit_record(pid, at_wall, origin, measure, t, size, analytic, law) -> dict[str, object]:
+    """Least-squares line in log–log coordinates, as one summary.json entry."""
+    slope, intercept = np.polyfit(np.log(t), np.log(size), 1)
+    return {
+        "plug_id": pid,
+        "kind": "wall" if at_wall else "interior",
+        "origin": origin,
+        "size": measure,
+        "fit_exponent": float(slope),
+        "fit_prefactor": float(np.exp(intercept)),
+        "fit_points": int(len(t)),
+        "fit_time_range": [float(t[0]), float(t[-1])],
+        "analytic_exponent": analytic[0],
+        "analytic_prefactor": analytic[1],
+        "analytic_law": law,
+    }
 
 
 _LAWS = {
@@ -152,3 +156,95 @@ def _centre(rec: dict[str, float], domain: tuple[float, float], periodic: bool) 
         c = 0.5 * (left + right + length)
         return c - length if c >= domain[1] else c
     return 0.5 * (left + right)
+
+
+#: fewest cells a 2D plug must cover for its equivalent radius to enter a fit
+MIN_FIT_CELLS_2D = 12
+
+
+def _hessian(v0: Callable[..., np.ndarray], x: float, y: float, h: float) -> np.ndarray:
+    """2×2 Hessian of v₀(x, y) by central differences of step h."""
+    f = lambda dx, dy: float(v0(np.array([x + dx]), np.array([y + dy]))[0])  # noqa: E731
+    fxx = (f(h, 0) - 2 * f(0, 0) + f(-h, 0)) / h**2
+    fyy = (f(0, h) - 2 * f(0, 0) + f(0, -h)) / h**2
+    fxy = (f(h, h) - f(h, -h) - f(-h, h) + f(-h, -h)) / (4 * h**2)
+    return np.array([[fxx, fxy], [fxy, fyy]])
+
+
+def fit_growth_2d(
+    rows: list[dict[str, float]],
+    events: list,
+    *,
+    initial: Callable[..., np.ndarray],
+    traction: Callable[..., np.ndarray],
+    density: Callable[..., np.ndarray],
+    cell_size: float,
+    extent: float,
+) -> list[dict[str, object]]:
+    """Growth fits R_eq = A t^β of the duct's plugs (equivalent radius √(area/π)).
+
+    A plug that nucleates at a non-degenerate interior extremum grows as t^{1/3} with a
+    self-similar shape (THEORY.md §4.4).  Where the extremum is isotropic,
+    v₀ ≈ U − k r², the prefactor is known with the outer flow included (the axisymmetric
+    law, docs/axisymmetric.md): R³ = 2γp t/(ρk), i.e. R³ = 2γp x₀² t/(ρα) for
+    v₀ = U − α r²/x₀².  For an elliptic extremum only the exponent is analytic.  Plugs at
+    the wall (stagnant zones, wall plugs) are fitted without an analytic law.
+
+    Parameters
+    ----------
+    rows
+        2D plug records (time, plug_id, area, equivalent_radius, centroid_x, centroid_y,
+        cells, touches_wall, ...).
+    events
+        (time, kind, ids); a plug's fit stops at its first merge.
+    initial, traction, density
+        v₀(x, y), γp(x, y) and ρ(x, y), vectorised.
+    cell_size, extent
+        Grid spacing h and the section's size (for the difference step and "born large").
+    """
+    merged_at: dict[int, float] = {}
+    for t, kind, ids in events:
+        if kind in ("merge", "split"):
+            for pid in ids:
+                merged_at.setdefault(int(pid), t)
+    by_id: dict[int, list[dict[str, float]]] = {}
+    for r in rows:
+        by_id.setdefault(int(r["plug_id"]), []).append(r)
+    results = []
+    h = 1e-3 * extent
+    for pid, recs in sorted(by_id.items()):
+        recs = sorted(recs, key=lambda r: r["time"])
+        first = recs[0]
+        at_wall = bool(first["touches_wall"])
+        if first["cells"] > 16 * MIN_FIT_CELLS_2D:
+            continue  # born large (a column at rest, a split): not grown from a point
+        stop = merged_at.get(pid, np.inf)
+        use = [
+            r for r in recs
+            if 0 < r["time"] < stop and r["cells"] >= MIN_FIT_CELLS_2D
+            and (at_wall or not r["touches_wall"])
+        ]  # fmt: skip
+        if len(use) < 3:
+            continue
+        t = np.array([r["time"] for r in use])
+        size = np.array([r["equivalent_radius"] for r in use])
+        x0, y0 = float(first["centroid_x"]), float(first["centroid_y"])
+        analytic: tuple[float | None, float | None] = (None, None)
+        law = None
+        if not at_wall:
+            eig = np.linalg.eigvalsh(_hessian(initial, x0, y0, h))
+            scale = max(abs(float(initial(np.array([x0]), np.array([y0]))[0])), 1.0)
+            definite = np.all(eig < 0) or np.all(eig > 0)
+            if definite and np.min(np.abs(eig)) * h**2 > 1e-9 * scale:
+                analytic = (1.0 / 3.0, None)
+                law = "non-degenerate extremum: R ~ t^(1/3), self-similar shape"
+                if abs(eig[0] - eig[1]) <= 1e-4 * np.max(np.abs(eig)):
+                    k = 0.5 * float(np.mean(np.abs(eig)))
+                    tr = float(traction(np.array([x0]), np.array([y0]))[0])
+                    rho = float(density(np.array([x0]), np.array([y0]))[0])
+                    analytic = (1.0 / 3.0, float(np.cbrt(2 * tr / (rho * k))))
+                    law = "isotropic extremum v0 = U - k r^2: R^3 = 2 gamma p t / (rho k)"
+        results.append(
+            _fit_record(pid, at_wall, [x0, y0], "equivalent_radius", t, size, analytic, law)
+        )
+    return results

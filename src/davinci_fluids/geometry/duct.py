@@ -91,6 +91,8 @@ class Duct:
     wall: Wall = field(default_factory=lambda: Wall(side="duct"))
     periodic: tuple[bool, bool] = (False, False)
     shape: str = "mask"
+    #: centre of a disk or annulus (its walls' normals are radial), else None
+    center: tuple[float, float] | None = None
 
     def __post_init__(self) -> None:
         mask = np.asarray(self.mask, dtype=bool)
@@ -109,7 +111,7 @@ class Duct:
             )
         if any(self.periodic) and self.shape != "rectangle":
             raise ConfigError(
-                "walls.periodic", f"periodic edges need shape = 'rectangle', got {self.shape!r}"
+                "geometry.periodic", f"periodic edges need shape = 'rectangle', got {self.shape!r}"
             )
 
     # --- constructors --------------------------------------------------------------------
@@ -167,7 +169,7 @@ class Duct:
         mask = (r < radius) & (r > inner)
         if not mask.any() or (inner > 0 and mask.all()):
             raise ConfigError("geometry.cells", f"too coarse to resolve the {shape}: {cells!r}")
-        return cls(x, y, mask, wall or Wall(side="duct"), (False, False), shape)
+        return cls(x, y, mask, wall or Wall(side="duct"), (False, False), shape, (cx, cy))
 
     @classmethod
     def from_mask(cls, mask, x=(0.0, 1.0), y=(0.0, 1.0), *, wall: Wall | None = None) -> Duct:
@@ -225,3 +227,49 @@ class Duct:
         """Length of the wall on the grid (staircase) [m]."""
         fx, fy = self.wall_faces()
         return float(fx.sum()) * self.dy + float(fy.sum()) * self.dx
+
+    def wall_normals(self) -> tuple[np.ndarray, np.ndarray]:
+        """Unit normal (n_x, n_y) of the true wall near each cell, (ny, nx) arrays.
+
+        Disk and annulus: radial (exact).  Rectangle: not needed (the wall is on faces).  A
+        mask: the gradient of the mask smoothed with a Gaussian of σ = 2 cells, which recovers
+        the direction of the boundary the pixels digitise (a digitised disk's wall length then
+        comes out within 0.3 % at 128²–512²; σ = 1 cell leaves 0.6 %).
+        """
+        X, Y = np.meshgrid(self.x_centers, self.y_centers)
+        if self.center is not None:
+            nx, ny = X - self.center[0], Y - self.center[1]
+        else:
+            from scipy import ndimage
+
+            smooth = ndimage.gaussian_filter(self.mask.astype(float), 2.0, mode="constant")
+            ny, nx = np.gradient(smooth, self.dy, self.dx)
+        norm = np.hypot(nx, ny)
+        norm = np.where(norm > 0, norm, 1.0)
+        return nx / norm, ny / norm
+
+    def wall_length_factor(self) -> np.ndarray:
+        """Per-cell factor that turns staircase wall faces into true wall length, (ny, nx).
+
+        A wall of normal n digitised on square cells is a staircase of length
+        (|n_x| + |n_y|)·ds for each length ds of wall (about 27 % too long around a disk,
+        whose staircase has length 8R instead of 2πR).  Wall friction is a force per length of
+        wall, so the wall faces of each cell are weighted by 1/(|n_x| + |n_y|): the total
+        wall length then converges to the true one (tests/test_duct_geometry.py) and so does
+        the wall's friction force.  Rectangles (walls on faces) get 1.
+        """
+        if self.shape == "rectangle":
+            return np.ones(self.mask.shape)
+        nx, ny = self.wall_normals()
+        return 1.0 / np.maximum(np.abs(nx) + np.abs(ny), 1.0)
+
+    def wall_length(self) -> float:
+        """Wall length with the staircase correction of :meth:`wall_length_factor` [m]."""
+        fx, fy = self.wall_faces()
+        factor = self.wall_length_factor()
+        # each wall face belongs to its inside cell; the factor is read there
+        pad = np.pad(factor * self.mask, ((0, 0), (1, 1)))
+        length_x = (fx * np.maximum(pad[:, 1:], pad[:, :-1])).sum() * self.dy
+        pad = np.pad(factor * self.mask, ((1, 1), (0, 0)))
+        length_y = (fy * np.maximum(pad[1:, :], pad[:-1, :])).sum() * self.dx
+        return float(length_x + length_y)

@@ -26,6 +26,14 @@ Number = float
 ProfileValue = float | str
 
 
+class _KeyedError(ValueError):
+    """A cross-section validation error that names its own key."""
+
+    def __init__(self, key: str, message: str) -> None:
+        self.key = key
+        super().__init__(message)
+
+
 class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", strict=False, frozen=True)
 
@@ -41,10 +49,54 @@ class ForcingConfig(_Strict):
     body_force: ProfileValue = Field(0.0, description="f(x, t) [N m-3]: number or expression")
 
 
+#: keys of [geometry] that only a duct takes
+DUCT_KEYS = ("shape", "y", "radius", "inner_radius", "center", "mask", "periodic")
+
+
 class GeometryConfig(_Strict):
-    kind: Literal["channel"] = "channel"
-    x: tuple[float, float] = (-1.0, 1.0)
-    cells: int = Field(400, ge=3)
+    """``kind = "channel"`` (x, cells) or ``kind = "duct"`` (shape and its sizes, cells)."""
+
+    kind: Literal["channel", "duct"] = "channel"
+    x: tuple[float, float] | None = None
+    cells: int | tuple[int, int] | None = None
+    shape: Literal["rectangle", "disk", "annulus", "mask"] | None = None
+    y: tuple[float, float] | None = None
+    radius: float | None = Field(None, gt=0, allow_inf_nan=False)
+    inner_radius: float | None = Field(None, gt=0, allow_inf_nan=False)
+    center: tuple[float, float] | None = None
+    mask: str | None = None
+    periodic: tuple[bool, bool] | None = None
+
+    @model_validator(mode="after")
+    def _per_kind(self) -> GeometryConfig:
+        if self.kind == "channel":
+            extra = [k for k in DUCT_KEYS if getattr(self, k) is not None]
+            if extra:
+                raise _KeyedError(f"geometry.{extra[0]}", "only for kind = 'duct'")
+            if self.cells is not None and not isinstance(self.cells, int):
+                raise _KeyedError("geometry.cells", "a channel takes one integer >= 3")
+            if isinstance(self.cells, int) and self.cells < 3:
+                raise _KeyedError("geometry.cells", f"must be >= 3, got {self.cells}")
+            return self
+        shape = self.shape or "rectangle"
+        if self.cells is not None and isinstance(self.cells, int):
+            raise _KeyedError("geometry.cells", f"a duct takes [nx, ny], got {self.cells}")
+        needs = {"rectangle": (), "disk": ("radius",), "annulus": ("radius", "inner_radius"),
+                 "mask": ("mask",)}[shape]  # fmt: skip
+        missing = [k for k in needs if getattr(self, k) is None]
+        if missing:
+            raise _KeyedError(f"geometry.{missing[0]}", f"required for shape = {shape!r}")
+        allowed = {"rectangle": ("x", "y", "periodic"), "disk": ("radius", "center"),
+                   "annulus": ("radius", "inner_radius", "center"),
+                   "mask": ("mask", "x", "y")}[shape]  # fmt: skip
+        wrong = [k for k in ("x", *DUCT_KEYS) if k != "shape" and getattr(self, k) is not None
+                 and k not in allowed]  # fmt: skip
+        if wrong:
+            raise _KeyedError(
+                f"geometry.{wrong[0]}",
+                f"not used by shape = {shape!r} (its keys: {', '.join(allowed)}, cells)",
+            )
+        return self
 
 
 class WallConfig(_Strict):
@@ -83,7 +135,14 @@ class WallsConfig(_Strict):
 
 
 class InitialConfig(_Strict):
-    velocity: ProfileValue = Field("1 - x**2", description="v(x, 0) [m s-1]: expression in x")
+    velocity: ProfileValue | None = Field(
+        None, description="v(x, 0) or v(x, y, 0) [m s-1]; default 1 - x**2 (duct: 1 - x**2 - y**2)"
+    )
+
+    def resolved(self, kind: str) -> ProfileValue:
+        if self.velocity is not None:
+            return self.velocity
+        return "1 - x**2" if kind == "channel" else "1 - x**2 - y**2"
 
 
 class RunConfig(_Strict):
@@ -92,6 +151,11 @@ class RunConfig(_Strict):
     method: Literal["grid", "fronts"] = "grid"
     snapshots: int | list[float] = 11
     checkpoint_every: int = Field(500, ge=1)
+    tolerance: float | None = Field(
+        None, gt=0, lt=1, allow_inf_nan=False,
+        description="duct only: certified relative duality gap of every step (default 1e-8)",
+    )  # fmt: skip
+    max_iter: int | None = Field(None, ge=1, description="duct only: iteration cap per step")
 
     @field_validator("snapshots")
     @classmethod
@@ -116,6 +180,26 @@ class Config(_Strict):
     initial: InitialConfig = InitialConfig()
     run: RunConfig = RunConfig()
     output: OutputConfig = OutputConfig()
+
+    @model_validator(mode="after")
+    def _duct_only(self) -> Config:
+        duct = self.geometry.kind == "duct"
+        if not duct and (self.run.tolerance is not None or self.run.max_iter is not None):
+            key = "tolerance" if self.run.tolerance is not None else "max_iter"
+            raise _KeyedError(
+                f"run.{key}", "only for geometry.kind = 'duct' (the channel's steps are exact)"
+            )
+        if duct and self.run.method != "grid":
+            raise _KeyedError("run.method", "a duct is solved with method = 'grid' only")
+        if duct and self.walls.type == "periodic":
+            raise _KeyedError(
+                "walls.type",
+                "a duct wall is 'free' or 'frictional'; periodic rectangle edges are "
+                "geometry.periodic = [in_x, in_y]",
+            )
+        if duct and (self.walls.left is not None or self.walls.right is not None):
+            raise _KeyedError("walls", "a duct has one wall: give type/friction/velocity")
+        return self
 
 
 def _allowed_keys(model: type[BaseModel], loc: tuple) -> list[str]:
@@ -161,6 +245,10 @@ def parse_config(data: dict[str, Any]) -> Config:
     try:
         return Config.model_validate(data)
     except ValidationError as exc:
+        ctx = exc.errors()[0].get("ctx", {})
+        keyed = ctx.get("error")
+        if isinstance(keyed, _KeyedError):
+            raise ConfigError(keyed.key, str(keyed)) from None
         raise _config_error(exc) from None
 
 
@@ -177,6 +265,12 @@ def load_config(path: str | Path) -> Config:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError("CONFIG", f"{path} is not valid TOML: {exc}") from None
+    geometry = data.get("geometry")
+    if isinstance(geometry, dict) and isinstance(geometry.get("mask"), str):
+        # a mask file is found next to the config that names it, not in the working directory
+        mask = Path(geometry["mask"]).expanduser()
+        if not mask.is_absolute():
+            geometry["mask"] = str((path.parent / mask).resolve())
     return parse_config(data)
 
 

@@ -20,6 +20,7 @@ import numpy as np
 import xarray as xr
 
 from davinci_fluids.simulation.results import PLUG_COLUMNS
+from davinci_fluids.simulation.results_duct import PLUG_COLUMNS_2D
 
 
 def atomic_write(path: Path, write: Callable[[Path], None]) -> None:
@@ -54,10 +55,11 @@ def write_netcdf(ds: xr.Dataset, path: Path) -> None:
 
 def plug_table_csv(ds: xr.Dataset) -> str:
     """The plug records as CSV text, one row per plug per saved time."""
+    names = PLUG_COLUMNS_2D if ds.attrs.get("method") == "duct" else PLUG_COLUMNS
     buf = io.StringIO()
     writer = csv.writer(buf, lineterminator="\n")
-    writer.writerow(PLUG_COLUMNS)
-    columns = [ds[f"plug_{c}"].values for c in PLUG_COLUMNS]
+    writer.writerow(names)
+    columns = [ds[f"plug_{c}"].values for c in names]
     for row in zip(*columns, strict=True):
         writer.writerow([_fmt(v) for v in row])
     return buf.getvalue()
@@ -82,7 +84,15 @@ def write_outputs(
     written.append(out / "plugs.csv")
     atomic_write_text(out / "summary.json", json.dumps(summary, indent=2, allow_nan=False) + "\n")
     written.append(out / "summary.json")
-    if figures:
+    if figures and ds.attrs.get("method") == "duct":
+        from davinci_fluids.plotting.duct import plot_plug_growth_2d, plot_velocity_maps
+
+        atomic_write(out / "velocity_maps.png", lambda p: plot_velocity_maps(ds, p))
+        atomic_write(
+            out / "plug_growth.png", lambda p: plot_plug_growth_2d(ds, summary["plugs"], p)
+        )
+        written += [out / "velocity_maps.png", out / "plug_growth.png"]
+    elif figures:
         from davinci_fluids.plotting.channel import plot_growth, plot_profiles
 
         atomic_write(out / "profiles.png", lambda p: plot_profiles(ds, p))

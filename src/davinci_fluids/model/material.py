@@ -45,18 +45,24 @@ class DaVinciMaterial:
     friction
         Friction strength γ ≥ 0 [dimensionless], proportional to the intergranular friction
         coefficient.
+    coordinates
+        The variables of the profiles: ``("x",)`` for the channel, ``("x", "y")`` for a duct
+        cross-section, where ``normal_stress`` is the isotropic lateral stress
+        p = σ_xx = σ_yy (THEORY.md §3).
     """
 
     density: Profile | ProfileSpec = 1.0
     normal_stress: Profile | ProfileSpec = 1.0
     friction: float = 1.0
+    coordinates: tuple[str, ...] = ("x",)
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "density", as_profile(self.density, ("x",), "material.density"))
+        coords = self.coordinates
+        object.__setattr__(self, "density", as_profile(self.density, coords, "material.density"))
         object.__setattr__(
             self,
             "normal_stress",
-            as_profile(self.normal_stress, ("x",), "material.normal_stress"),
+            as_profile(self.normal_stress, coords, "material.normal_stress"),
         )
         if not np.isfinite(self.friction) or self.friction < 0:
             raise ConfigError("material.friction", f"must be finite and >= 0, got {self.friction}")
@@ -68,21 +74,24 @@ class DaVinciMaterial:
                     strictly=prof is self.density,
                 )
 
-    def density_at(self, x: np.ndarray) -> np.ndarray:
-        """ρ at positions ``x`` [kg m⁻³]; raises :class:`ConfigError` where not positive."""
-        rho = self.density(x=x)  # type: ignore[operator]
+    def _coords(self, x, y) -> dict[str, np.ndarray]:
+        return {"x": x} if y is None else {"x": x, "y": y}
+
+    def density_at(self, x: np.ndarray, y: np.ndarray | None = None) -> np.ndarray:
+        """ρ at positions ``x`` (and ``y``) [kg m⁻³]; ConfigError where not positive."""
+        rho = self.density(**self._coords(x, y))  # type: ignore[operator]
         _check_nonnegative(rho, "material.density", strictly=True)
         return rho
 
-    def normal_stress_at(self, x: np.ndarray) -> np.ndarray:
-        """σ_xx at positions ``x`` [Pa]; raises :class:`ConfigError` where negative."""
-        sigma = self.normal_stress(x=x)  # type: ignore[operator]
+    def normal_stress_at(self, x: np.ndarray, y: np.ndarray | None = None) -> np.ndarray:
+        """σ_xx (duct: p) at positions ``x`` (and ``y``) [Pa]; ConfigError where negative."""
+        sigma = self.normal_stress(**self._coords(x, y))  # type: ignore[operator]
         _check_nonnegative(sigma, "material.normal_stress")
         return sigma
 
-    def traction_at(self, x: np.ndarray) -> np.ndarray:
-        """Coulomb traction capacity γ σ_xx at ``x`` [Pa] (THEORY.md §2.2)."""
-        return self.friction * self.normal_stress_at(x)
+    def traction_at(self, x: np.ndarray, y: np.ndarray | None = None) -> np.ndarray:
+        """Coulomb traction capacity γ σ_xx (duct: γ p) [Pa] (THEORY.md §2.2)."""
+        return self.friction * self.normal_stress_at(x, y)
 
 
 @dataclass(frozen=True)
@@ -95,21 +104,26 @@ class Forcing:
         Body acceleration g along ẑ [m s⁻²].
     body_force
         Optional extra force density f(x, t) [N m⁻³] (a stirring force); number or expression
-        in ``x`` and ``t``.
+        in ``x`` and ``t`` (duct: ``x``, ``y`` and ``t``).
+    coordinates
+        Spatial variables: ``("x",)`` (channel) or ``("x", "y")`` (duct).
     """
 
     gravity: float = 0.0
     body_force: Profile | ProfileSpec | None = field(default=None)
+    coordinates: tuple[str, ...] = ("x",)
 
     def __post_init__(self) -> None:
         if not np.isfinite(self.gravity):
             raise ConfigError("forcing.gravity", f"must be finite, got {self.gravity}")
         if self.body_force is not None:
-            bf = as_profile(self.body_force, ("x", "t"), "forcing.body_force")
+            bf = as_profile(self.body_force, (*self.coordinates, "t"), "forcing.body_force")
             object.__setattr__(self, "body_force", None if bf.is_constant and bf.spec == 0 else bf)
 
-    def body_force_at(self, x: np.ndarray, t: float) -> np.ndarray:
-        """f(x, t) [N m⁻³] (zeros without a body force)."""
+    def body_force_at(self, x: np.ndarray, t: float, y: np.ndarray | None = None) -> np.ndarray:
+        """f(x, t) (duct: f(x, y, t)) [N m⁻³]; zeros without a body force."""
         if self.body_force is None:
-            return np.zeros_like(np.asarray(x, dtype=float))
-        return self.body_force(x=x, t=t)  # type: ignore[operator]
+            shape = np.broadcast_shapes(np.shape(x), np.shape(y) if y is not None else ())
+            return np.zeros(shape)
+        coords = {"x": x} if y is None else {"x": x, "y": y}
+        return self.body_force(**coords, t=t)  # type: ignore[operator]

@@ -11,7 +11,9 @@ The x-face ``(i, j)`` joins cells ``(i, j)`` and ``(i+1, j)``; the y-face ``(i, 
 ``(i, j)`` and ``(i, j+1)``.  A face is *interior* when both of its cells are inside; its
 difference is ``ax[i, j] = u[i+1, j] − u[i, j]`` (resp. ``ay``).  Non-interior faces carry no
 difference (stored as 0).  A face with exactly one inside cell, and the faces on the array
-border of inside cells, are *wall faces*.
+border of inside cells, are *wall faces*.  Along a *periodic* axis the array border is no wall:
+the x-face ``(n0 − 1, j)`` joins ``(n0 − 1, j)`` to ``(0, j)`` (all index arithmetic wraps
+around; the face masks say which faces exist).
 
 Discretisations of the total variation
 --------------------------------------
@@ -42,65 +44,65 @@ NORM2 = {"iso": 8.0, "sym4": 32.0, "upwind": 16.0}
 
 
 # --------------------------------------------------------------------------- geometry
-def interior_faces(inside: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Boolean ``(n0, n1)`` arrays: x-face ``(i, j)`` / y-face ``(i, j)`` is interior."""
-    fx = np.zeros_like(inside)
-    fy = np.zeros_like(inside)
-    fx[:-1, :] = inside[:-1, :] & inside[1:, :]
-    fy[:, :-1] = inside[:, :-1] & inside[:, 1:]
+def interior_faces(inside: np.ndarray, periodic=(False, False)) -> tuple[np.ndarray, np.ndarray]:
+    """Boolean ``(n0, n1)`` arrays: x-face ``(i, j)`` / y-face ``(i, j)`` is interior.
+
+    The x-face ``(n0 − 1, j)`` joins the last row to the first one; it exists only when axis 0
+    is periodic (likewise the y-face ``(i, n1 − 1)`` for axis 1).
+    """
+    fx = inside & np.roll(inside, -1, axis=0)
+    fy = inside & np.roll(inside, -1, axis=1)
+    if not periodic[0]:
+        fx[-1, :] = False
+    if not periodic[1]:
+        fy[:, -1] = False
     return fx, fy
 
 
-def wall_faces(inside: np.ndarray) -> np.ndarray:
-    """``(4, n0, n1)`` booleans: the E, W, N, S face of inside cell ``c`` is a wall face."""
-    pad = np.pad(inside, 1, constant_values=False)
-    out_e = ~pad[2:, 1:-1]
-    out_w = ~pad[:-2, 1:-1]
-    out_n = ~pad[1:-1, 2:]
-    out_s = ~pad[1:-1, :-2]
+def wall_faces(inside: np.ndarray, periodic=(False, False)) -> np.ndarray:
+    """``(4, n0, n1)`` booleans: the E, W, N, S face of inside cell ``c`` is a wall face.
+
+    Faces across the array edge are walls unless that axis is periodic.
+    """
+    fx, fy = interior_faces(inside, periodic)
+    out_e = ~fx
+    out_w = ~np.roll(fx, 1, axis=0)
+    out_n = ~fy
+    out_s = ~np.roll(fy, 1, axis=1)
     return np.stack([out_e, out_w, out_n, out_s]) & inside[None]
 
 
 def face_differences(u, fx, fy):
-    """``ax[i, j] = u[i+1, j] − u[i, j]`` on interior x-faces, ``ay`` likewise, 0 elsewhere."""
-    ax = np.zeros_like(u)
-    ay = np.zeros_like(u)
-    ax[:-1, :] = u[1:, :] - u[:-1, :]
-    ay[:, :-1] = u[:, 1:] - u[:, :-1]
-    return ax * fx, ay * fy
+    """``ax[i, j] = u[i+1, j] − u[i, j]`` on interior x-faces, ``ay`` likewise, 0 elsewhere.
+
+    Indices wrap around (``u[n0, j]`` is ``u[0, j]``); the masks decide which faces exist.
+    """
+    ax = np.roll(u, -1, axis=0) - u
+    ay = np.roll(u, -1, axis=1) - u
+    return np.where(fx, ax, 0.0), np.where(fy, ay, 0.0)
 
 
 def divergence_adjoint(gx, gy):
     """``Dᵀ``: cell field of face fluxes, ``(Dᵀg)_c = g_W − g_E + g_S − g_N``."""
-    out = -gx - gy
-    out[1:, :] += gx[:-1, :]
-    out[:, 1:] += gy[:, :-1]
-    return out
+    return -gx - gy + np.roll(gx, 1, axis=0) + np.roll(gy, 1, axis=1)
 
 
 def _west(a):
-    out = np.zeros_like(a)
-    out[1:, :] = a[:-1, :]
-    return out
+    """``out[i] = a[i − 1]`` (wrapping; the face masks zero what does not exist)."""
+    return np.roll(a, 1, axis=0)
 
 
 def _south(a):
-    out = np.zeros_like(a)
-    out[:, 1:] = a[:, :-1]
-    return out
+    return np.roll(a, 1, axis=1)
 
 
 def _from_west(a):
     """Adjoint of :func:`_west`: ``out[i] = a[i+1]``."""
-    out = np.zeros_like(a)
-    out[:-1, :] = a[1:, :]
-    return out
+    return np.roll(a, -1, axis=0)
 
 
 def _from_south(a):
-    out = np.zeros_like(a)
-    out[:, :-1] = a[:, 1:]
-    return out
+    return np.roll(a, -1, axis=1)
 
 
 # --------------------------------------------------------------------------- operators
@@ -157,15 +159,16 @@ class Problem:
 
     ``radius`` is the per-cell ball radius of each group (λ_c, or λ_c/4 for ``"sym4"``);
     ``cw`` the ``(4, n0, n1)`` wall capacities (E, W, N, S) or ``None``; ``vw`` the wall
-    velocity seen by each inside cell.
+    velocity seen by each inside cell; ``periodic`` whether axis 0 / axis 1 wraps around.
     """
 
-    def __init__(self, w, lam, mass, inside, scheme, cw=None, vw=None):
+    def __init__(self, w, lam, mass, inside, scheme, cw=None, vw=None, periodic=(False, False)):
         self.w = w
         self.mass = mass
         self.inside = inside
         self.scheme = scheme
-        self.fx, self.fy = interior_faces(inside)
+        self.periodic = tuple(bool(p) for p in periodic)
+        self.fx, self.fy = interior_faces(inside, self.periodic)
         self.radius = lam / 4.0 if scheme == "sym4" else lam
         self.ncomp = NCOMP[scheme]
         self.cw = cw
@@ -313,3 +316,27 @@ def solve_chambolle_pock(prob: Problem, tol=1e-8, max_iter=100000, check_every=1
             if rel <= tol:
                 break
     return u, q, rel, it
+
+
+def label_regions(u, inside, fx, fy, delta):
+    """Twin of the kernel ``label_regions``: connected regions of inside cells joined by
+    interior faces with ``|Δu| ≤ δ``, numbered in the order of their first cell, ``-1``
+    outside.  Returns ``(labels, number of regions)``."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    n0, n1 = u.shape
+    idx = np.arange(n0 * n1).reshape(n0, n1)
+    ax, ay = face_differences(u, fx, fy)
+    jx = fx & (np.abs(ax) <= delta)
+    jy = fy & (np.abs(ay) <= delta)
+    rows = np.concatenate([idx[jx], idx[jy]])
+    cols = np.concatenate([np.roll(idx, -1, axis=0)[jx], np.roll(idx, -1, axis=1)[jy]])
+    graph = coo_matrix((np.ones(rows.size), (rows, cols)), shape=(n0 * n1, n0 * n1))
+    _, comp = connected_components(graph, directed=False)
+    comp = comp.reshape(n0, n1)
+    first = {}
+    labels = np.full((n0, n1), -1, dtype=np.int64)
+    for i, j in zip(*np.nonzero(inside), strict=True):
+        labels[i, j] = first.setdefault(comp[i, j], len(first))
+    return labels, len(first)

@@ -3,24 +3,36 @@
 from __future__ import annotations
 
 import time
+from bisect import bisect_left
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 
 from davinci_fluids.prox import _tv2d_kernel as K
 from davinci_fluids.prox._tv2d_reference import (
     NORM2,
     Problem,
     _valid_entries,
+    interior_faces,
     project_all,
     wall_faces,
 )
 
 SCHEMES = ("upwind", "sym4", "iso")
 _TINY = 1e-300
-_PARALLEL_CELLS = 300_000
+#: stagnation rules: a flat best gap over [k/2, k] stops the solve from k = 2000 on when the
+#: gap is near the round-off floor (≤ 1e-11 relative), and from k = 50 000 on otherwise
+_STALL_ROUNDOFF = 2000
+_STALL_SLOW = 50_000
+_ROUNDOFF_GAP = 1e-11
+# automatic choice of the threaded build (docs/tv2d.md, "Threads": on the shared 2-core machine
+# the threaded build lost at every size measured, up to 512²)
+_PARALLEL_CELLS = 4_000_000
+# in-loop plug polish: tried once the gap of u(q) is within this factor of tol, and then after
+# every further fraction _POLISH_EVERY of the iterations run so far
+_POLISH_REACH = 1e3
+_POLISH_EVERY = 0.2
+_LADDER = 14
 _EMPTY3 = np.zeros((4, 1, 1))
 _EMPTY2 = np.zeros((1, 1))
 
@@ -58,6 +70,11 @@ class TV2DInfo:
         TV discretisation used.
     seconds : float
         Wall time of the solve.
+    levels : int
+        Coarse levels of the multilevel cold start (0: none).
+    coarse_work : int
+        Iterations spent on the coarse levels, in fine-grid equivalents (each weighted by its
+        level's cell count over the fine one); not included in ``iterations``.
     """
 
     gap: float
@@ -72,6 +89,8 @@ class TV2DInfo:
     n_plugs: int = 0
     scheme: str = "upwind"
     seconds: float = 0.0
+    levels: int = 0
+    coarse_work: int = 0
 
 
 def _field(name, value, shape, *, positive=False, signed=False):
@@ -92,7 +111,8 @@ def _field(name, value, shape, *, positive=False, signed=False):
 class _Setup:
     """Validated arrays in the kernels' layout."""
 
-    def __init__(self, w, lam, mass, mask, wall_weight, wall_value, scheme):
+    def __init__(self, w, lam, mass, mask, wall_weight, wall_value, scheme,
+                 periodic=(False, False), threads=None):  # fmt: skip
         w = np.asarray(w, dtype=np.float64)
         if w.ndim != 2 or w.size == 0:
             raise ValueError(f"w must be a non-empty 2D array, got shape {w.shape}")
@@ -115,35 +135,55 @@ class _Setup:
                 raise ValueError("mask has no cells")
         self.inside_bool = inside
         self.inside = np.ascontiguousarray(inside, dtype=np.uint8)
-        fx = np.zeros(shape, dtype=np.uint8)
-        fy = np.zeros(shape, dtype=np.uint8)
-        fx[:-1] = inside[:-1] & inside[1:]
-        fy[:, :-1] = inside[:, :-1] & inside[:, 1:]
-        self.fx, self.fy = fx, fy
+        if len(periodic) != 2:
+            raise ValueError(f"periodic must be a pair of booleans, got {periodic!r}")
+        self.periodic = (bool(periodic[0]), bool(periodic[1]))
+        fx, fy = interior_faces(inside, self.periodic)
+        self.fx = np.ascontiguousarray(fx, dtype=np.uint8)
+        self.fy = np.ascontiguousarray(fy, dtype=np.uint8)
         lam_f = _field("lam", lam, shape)
         self.lam = lam_f
-        self.radius = lam_f / 4.0 if scheme == "sym4" else lam_f
+        # radius 0 outside the mask: the fused kernels then need no mask tests
+        self.radius = np.ascontiguousarray(
+            np.where(inside, lam_f / 4.0 if scheme == "sym4" else lam_f, 0.0)
+        )
         self.mass = np.ones(shape) if mass is None else _field("mass", mass, shape, positive=True)
         self.w = np.ascontiguousarray(np.where(inside, w, 0.0))
         self.walls = wall_weight is not None
         if self.walls:
             ww = _field("wall_weight", wall_weight, shape)
-            self.cw = np.ascontiguousarray(wall_faces(inside) * ww[None])
+            self.ww = ww
+            self.cw = np.ascontiguousarray(wall_faces(inside, self.periodic) * ww[None])
             self.vw = _field("wall_value", 0.0 if wall_value is None else wall_value, shape,
                              signed=True)  # fmt: skip
         else:
             self.cw, self.vw = _EMPTY3, _EMPTY2
+            self.ww = None
         m_min = self.mass[inside].min()
         self.lipschitz = (NORM2[scheme] + (4.0 if self.walls else 0.0)) / m_min
         self.ndual = self.ncomp + (4 if self.walls else 0)
 
         # threads pay off only on large grids (docs/tv2d.md)
-        self.k = K.PARALLEL if inside.sum() >= _PARALLEL_CELLS else K.SERIAL
+        if threads is None:
+            threads = inside.sum() >= _PARALLEL_CELLS
+        self.threads = bool(threads)
+        self.k = K.PARALLEL if self.threads else K.SERIAL
+        # per row, the column range [lo, hi) holding its inside cells (the fused kernels
+        # visit only these; a round duct fills π/4 of its bounding square)
+        any_in = inside.any(axis=1)
+        lo = np.where(any_in, np.argmax(inside, axis=1), 0)
+        hi = np.where(any_in, shape[1] - np.argmax(inside[:, ::-1], axis=1), 0)
+        self.span = np.ascontiguousarray(np.stack([lo, hi], axis=1), dtype=np.int64)
         self.ax = np.zeros(shape)
         self.ay = np.zeros(shape)
 
     def gap(self, u, q):
-        """(absolute local gap, P(u)) at primal u and feasible dual q."""
+        """(absolute local gap, P(u)) at primal u (0 outside the mask) and feasible dual q."""
+        if self.code == K.UPWIND:
+            local, tv, fid = self.k.upwind_gap(u, self.w, self.mass, self.radius, self.fx,
+                                               self.fy, q, self.walls, self.cw, self.vw,
+                                               self.span)  # fmt: skip
+            return local, tv + fid
         self.k.face_differences(u, self.fx, self.fy, self.ax, self.ay)
         local, tv, fid = self.k.gap_terms(self.code, self.ax, self.ay, u, self.w, self.mass,
                                           self.inside, self.radius, q, self.walls, self.cw,
@@ -166,7 +206,8 @@ class _Setup:
 
 def _reference_problem(s: _Setup) -> Problem:
     return Problem(s.w, s.lam, s.mass, s.inside_bool, s.scheme,
-                   s.cw if s.walls else None, s.vw if s.walls else None)  # fmt: skip
+                   s.cw if s.walls else None, s.vw if s.walls else None,
+                   periodic=s.periodic)  # fmt: skip
 
 
 def _entry_mask(prob: Problem) -> np.ndarray:
@@ -190,6 +231,10 @@ def tv2d(
     scheme: str = "upwind",
     polish: bool = True,
     check_every: int = 10,
+    periodic: tuple[bool, bool] = (False, False),
+    multilevel: bool = True,
+    coarse_tol: float = 1e-4,
+    threads: bool | None = None,
 ) -> tuple[np.ndarray, TV2DInfo]:
     r"""Weighted 2D ROF / TV proximal step on a cell grid, stopped on a certified duality gap.
 
@@ -249,6 +294,20 @@ def tv2d(
         Make plugs exactly uniform where the certificate allows (see Notes).
     check_every : int
         Iterations between gap evaluations (each costs about one iteration).
+    periodic : (bool, bool)
+        Periodic along axis 0 / axis 1: the faces across that array edge are interior faces
+        (joining the last row/column to the first), not walls.  With a mask, a face across
+        the edge is interior when both of its cells are inside.
+    multilevel : bool
+        Cold starts (no ``dual0``) begin from a coarse-to-fine dual: the problem restricted to
+        2×2 blocks (masses summed, λ and wall weights doubled as face lengths), solved to
+        ``coarse_tol`` recursively down to about 16² cells, its normalised dual ``q/λ``
+        prolonged and projected.  ``info.levels`` says how many levels were used.
+    coarse_tol : float
+        Relative gap of the coarse solves (never below ``tol``).
+    threads : bool, optional
+        Use the multi-threaded kernel build.  Default: only from 4·10⁶ inside cells (on the
+        shared 2-core machine the threaded build lost at every size measured).
 
     Returns
     -------
@@ -272,17 +331,22 @@ def tv2d(
     ``½‖u − u(q)‖²_M``.
 
     *Stopping.*  Only on the certified gap: ``converged`` means ``gap ≤ tol``.  If the best gap
-    has not fallen by 10 % between iteration k/2 and k (k ≥ 2000; round-off floor or a stalled
+    has not fallen by 10 % between iteration k/2 and k (k ≥ 2000 once the gap is below 1e-11,
+    the round-off floor; k ≥ 50 000 otherwise, a stalled
     method), or ``max_iter`` is reached, the solve stops with ``converged=False``.
 
     *Plug polish.*  Since ``½‖u − u*‖²_M ≤ gap_abs``, every cell is within
     ``ε_c = √(2 gap_abs/m_c)`` of the exact minimiser.  Interior faces with
     ``|u_i − u_j| ≤ δ`` join cells into regions; each region of ≥ 2 cells is replaced by its
     mass-weighted mean (for ``u = u(q)`` this is exactly the region's momentum balance with the
-    boundary fluxes of ``q``), so plugs become exactly uniform.  ``δ = 2 max ε`` is tried
-    first, then smaller (factors of 10^-1.5, down to about 10^-6 δ); the polished field is kept only if its gap, re-evaluated with the
-    same dual, is still ≤ tol.  A region held by frictional walls of a single velocity V
-    and within δ of V is set to V exactly (a stagnant zone at rest relative to the wall).
+    boundary fluxes of ``q``), so plugs become exactly uniform.  δ runs from ``2 max ε`` down
+    by factors of √10 (14 values); the candidate with the lowest gap, re-evaluated with the
+    same dual, is kept if that gap is ≤ tol.  A region held by frictional walls of a single
+    velocity V and within δ of V is set to V exactly (a stagnant zone at rest relative to the
+    wall).  With ``polish`` the candidates are also tried *during* the iteration (at
+    geometrically spaced checks): the dual converges much faster than its primal ``u(q)``,
+    and a polished primal often certifies ``tol`` several times earlier.  The reported gap is
+    always that of the returned pair ``(u, info.dual)``.
 
     References
     ----------
@@ -314,120 +378,294 @@ def tv2d(
         raise ValueError(f"tol must be finite and > 0, got {tol!r}")
     if int(max_iter) < 1 or int(check_every) < 1:
         raise ValueError("max_iter and check_every must be >= 1")
-    s = _Setup(w, lam, mass, mask, wall_weight, wall_value, scheme)
-    q = np.zeros((s.ndual, *s.shape)) if dual0 is None else s.sanitize_dual(dual0)
-    z = np.empty(s.shape)
-    s.k.adjoint(s.code, q, s.inside, s.fx, s.fy, s.walls, z)
-    q_old, z_old = q.copy(), z.copy()
-    u = np.empty(s.shape)
+    s = _Setup(w, lam, mass, mask, wall_weight, wall_value, scheme, periodic, threads)
+    levels = coarse_work = 0
+    if dual0 is not None:
+        q = s.sanitize_dual(dual0)
+    elif multilevel:
+        q, levels, coarse_work = _multilevel_start(s, max(tol, coarse_tol), int(check_every))
+    else:
+        q = np.zeros((s.ndual, *s.shape))
+    run = _iterate(s, q, tol, int(max_iter), int(check_every), polish)
+    info = TV2DInfo(
+        gap=run.rel, gap_abs=run.local, primal=run.primal, iterations=run.it,
+        converged=run.converged, message=run.message, dual=run.q, scheme=scheme,
+        levels=levels, coarse_work=coarse_work,
+    )  # fmt: skip
+    u = run.u
+    if run.polished is not None:
+        _apply_polish(info, u, run.polished)
+        info.gap = run.polished.rel  # the certified gap of the returned pair
+    elif run.converged and polish:
+        _polish(s, u, run.q, tol, info)
+    out = np.where(s.inside_bool, u, np.asarray(w, dtype=np.float64))
+    info.seconds = time.perf_counter() - start
+    return out, info
+
+
+@dataclass
+class _Run:
+    u: np.ndarray
+    q: np.ndarray
+    it: int
+    rel: float
+    local: float
+    primal: float
+    converged: bool
+    message: str
+    polished: _Polished | None = None
+
+
+def _iterate(s: _Setup, q: np.ndarray, tol: float, max_iter: int, check_every: int,
+             polish: bool = False, trace: list | None = None) -> _Run:  # fmt: skip
+    """FISTA with restart on the dual from the feasible ``q``, stopped on the certified gap.
+
+    With ``polish``, plug polishes of ``u(q)`` are tried along the way (at iterations growing
+    geometrically, once the gap of ``u(q)`` is within ``_POLISH_REACH`` of ``tol``): the
+    primal ``u(q)`` of a dual iterate is much less accurate than the dual itself, and a
+    polished primal often certifies ``tol`` long before ``u(q)`` does.  ``trace``, if given,
+    receives ``(iteration, relative gap)`` at every check.
+    """
     tau = 1.0 / s.lipschitz
     t = 1.0
     it = 0
-    history: list[tuple[int, float]] = []
+    hist_it: list[int] = []  # check iterations and the best gap up to each
+    hist_best: list[float] = []
     best = np.inf
     message = ""
     converged = False
+    upwind = s.code == K.UPWIND
+    next_polish = 0
+    if upwind:
+        # state: q, q_old, u = u(q) and the extrapolated primal uy (fused kernels)
+        u = np.zeros(s.shape)
+        uy = np.zeros(s.shape)  # cells outside the row spans are never written
+        s.k.upwind_update(q, s.w, s.mass, u, uy, 0.0, s.walls, s.span)
+        q_old = q.copy()
+        beta = 0.0
+    else:
+        z = np.empty(s.shape)
+        s.k.adjoint(s.code, q, s.inside, s.fx, s.fy, s.walls, z)
+        q_old, z_old = q.copy(), z.copy()
+        u = np.empty(s.shape)
     while True:
-        s.k.primal_from_dual(s.w, s.mass, s.inside, z, z, 0.0, u)
+        if not upwind:
+            s.k.primal_from_dual(s.w, s.mass, s.inside, z, z, 0.0, u)
         local, primal = s.gap(u, q)
         rel = local / max(abs(primal), _TINY)
         best = min(best, rel)
-        history.append((it, best))
+        hist_it.append(it)
+        hist_best.append(best)
+        if trace is not None:
+            trace.append((it, rel))
         if rel <= tol:
             converged = True
             message = f"converged: relative gap {rel:.3e} <= tol {tol:.1e} in {it} iterations"
             break
+        if polish and it >= next_polish and rel <= _POLISH_REACH * tol:
+            p = _polish_candidates(s, u, q, local, tol)
+            next_polish = it + max(int(_POLISH_EVERY * it), 10 * check_every)
+            if p is not None and p.rel <= tol:
+                converged = True
+                message = (
+                    f"converged: relative gap {rel:.3e} of u(q) after {it} iterations, "
+                    f"certified to {p.rel:.3e} <= tol {tol:.1e} by the plug polish"
+                )
+                return _Run(u, q, it, rel, local, primal, converged, message, p)
         if it >= max_iter:
             message = (
                 f"not converged: max_iter={max_iter} reached with relative gap {rel:.3e} "
                 f"> tol {tol:.1e}"
             )
             break
-        if it >= 2000:
-            half = next(b for k, b in history if k >= it // 2)
-            if best > 0.9 * half:
+        if it >= _STALL_ROUNDOFF:
+            half = hist_best[bisect_left(hist_it, it // 2)]
+            # a flat stretch of the best gap means a round-off floor when the gap is already
+            # near it, but restarted FISTA also has long plateaus well above it (seen on warm
+            # duct steps at 1e-8): there, only a long stall counts
+            floor = best <= _ROUNDOFF_GAP
+            if best > 0.9 * half and (floor or it >= _STALL_SLOW):
                 message = (
                     f"not converged: the duality gap stagnates at {best:.3e} (no 10% decrease "
-                    f"between iterations {it // 2} and {it}) above tol {tol:.1e}; the tolerance "
-                    "is probably below what float64 round-off allows for this problem"
-                )
+                    f"between iterations {it // 2} and {it}) above tol {tol:.1e}; "
+                    + ("the tolerance is probably below what float64 round-off allows for "
+                       "this problem" if floor else "raise tol or max_iter")
+                )  # fmt: skip
                 break
         n = min(check_every, max_iter - it)
-        t, q, q_old, z, z_old = s.k.fista(s.code, s.w, s.mass, s.inside, s.fx, s.fy, s.radius,
-                                          s.walls, s.cw, s.vw, q, q_old, z, z_old, u, s.ax, s.ay,
-                                          tau, t, n)  # fmt: skip
+        if upwind:
+            t, beta, q, q_old = s.k.fista_upwind(s.w, s.mass, s.radius, s.fx, s.fy, s.walls,
+                                                 s.cw, s.vw, s.span, q, q_old, u, uy, tau, t,
+                                                 beta, n)  # fmt: skip
+        else:
+            t, q, q_old, z, z_old = s.k.fista(s.code, s.w, s.mass, s.inside, s.fx, s.fy,
+                                              s.radius, s.walls, s.cw, s.vw, q, q_old, z,
+                                              z_old, u, s.ax, s.ay, tau, t, n)  # fmt: skip
         it += n
-
-    info = TV2DInfo(
-        gap=rel, gap_abs=local, primal=primal, iterations=it, converged=converged,
-        message=message, dual=q, scheme=scheme,
-    )  # fmt: skip
-    if converged and polish:
-        _polish(s, u, q, tol, info)
-    out = np.where(s.inside_bool, u, np.asarray(w, dtype=np.float64))
-    info.seconds = time.perf_counter() - start
-    return out, info
+    return _Run(u, q, it, rel, local, primal, converged, message)
 
 
-def _components(s: _Setup, u: np.ndarray, delta: float) -> tuple[int, np.ndarray]:
+# --------------------------------------------------------------------------- multilevel start
+_COARSE_MIN = 16  # coarsen while both sides are at least this (and the grid has that many cells)
+
+
+def _block_sum(a: np.ndarray, shape2: tuple[int, int]) -> np.ndarray:
+    """Sums over 2×2 blocks of ``a`` zero-padded to twice ``shape2``."""
+    n0, n1 = a.shape
+    pad = np.zeros((2 * shape2[0], 2 * shape2[1]), dtype=np.float64)
+    pad[:n0, :n1] = a
+    return pad.reshape(shape2[0], 2, shape2[1], 2).sum(axis=(1, 3))
+
+
+def _coarsen(s: _Setup) -> _Setup | None:
+    """The same problem on a grid twice as coarse (2×2 blocks), or ``None`` if too small.
+
+    Physical scaling: masses add; ``w`` is the mass-weighted mean; friction weights are face
+    lengths times stress, so a coarse cell's λ (and wall weight) is twice its children's mean.
+    A coarse cell is inside if any child is (every fine cell then has a coarse parent).  A
+    periodic axis of odd length is not coarsened.
+    """
     n0, n1 = s.shape
-    idx = np.arange(n0 * n1).reshape(s.shape)
-    jx = s.fx[:-1].astype(bool) & (np.abs(u[1:] - u[:-1]) <= delta)
-    jy = s.fy[:, :-1].astype(bool) & (np.abs(u[:, 1:] - u[:, :-1]) <= delta)
-    rows = np.concatenate([idx[:-1][jx], idx[:, :-1][jy]])
-    cols = np.concatenate([idx[1:][jx], idx[:, 1:][jy]])
-    graph = coo_matrix((np.ones(rows.size), (rows, cols)), shape=(n0 * n1, n0 * n1))
-    return connected_components(graph, directed=False)
+    if min(n0, n1) < 2 * _COARSE_MIN:
+        return None
+    if any(p and n % 2 for p, n in zip(s.periodic, s.shape, strict=True)):
+        return None
+    c_shape = ((n0 + 1) // 2, (n1 + 1) // 2)
+    ins = s.inside_bool.astype(np.float64)
+    count = _block_sum(ins, c_shape)
+    inside = count > 0
+    safe = np.where(inside, count, 1.0)
+    mass = _block_sum(s.mass * ins, c_shape)
+    w = np.where(inside, _block_sum(s.mass * s.w * ins, c_shape) / np.where(inside, mass, 1.0), 0)
+    lam = 2.0 * _block_sum(s.lam * ins, c_shape) / safe
+    mass = np.where(inside, mass, 1.0)
+    ww = vw = None
+    if s.walls:
+        ww = 2.0 * _block_sum(s.ww * ins, c_shape) / safe
+        vw = _block_sum(s.vw * ins, c_shape) / safe
+    return _Setup(w, lam, mass, inside, ww, vw, s.scheme, s.periodic, s.threads)
 
 
-def _polish(s: _Setup, u: np.ndarray, q: np.ndarray, tol: float, info: TV2DInfo) -> None:
-    """Replace near-uniform connected regions by their mass-weighted mean if the gap allows."""
+def _prolong(fine: _Setup, coarse: _Setup, qc: np.ndarray) -> np.ndarray:
+    """Fine dual from a coarse one: each child takes its parent's normalised entries q/λ
+    (the resolution-independent Cahn–Hoffman field) times its own λ, then the projection."""
+    n0, n1 = fine.shape
+
+    def up(a):
+        return np.repeat(np.repeat(a, 2, axis=-2), 2, axis=-1)[..., :n0, :n1]
+
+    nc = fine.ncomp
+    rc = coarse.radius
+    ratio = fine.radius / np.maximum(up(rc), _TINY) * (up(rc) > 0)
+    q = np.zeros((fine.ndual, n0, n1))
+    q[:nc] = up(qc[:nc]) * ratio[None]
+    if fine.walls:
+        wc = coarse.ww
+        ratio_w = fine.ww / np.maximum(up(wc), _TINY) * (up(wc) > 0)
+        q[nc:] = up(qc[nc:]) * ratio_w[None]
+    return fine.sanitize_dual(q)
+
+
+def _multilevel_start(s: _Setup, tol: float, check_every: int) -> tuple[np.ndarray, int, int]:
+    """Cold-start dual from the coarse levels, each solved to ``tol`` (coarsest first).
+
+    Returns ``(q, levels, coarse iterations weighted by their cell count relative to s)``.
+    """
+    chain = [s]
+    while (c := _coarsen(chain[-1])) is not None:
+        chain.append(c)
+    if len(chain) == 1:
+        return np.zeros((s.ndual, *s.shape)), 0, 0
+    q = np.zeros((chain[-1].ndual, *chain[-1].shape))
+    work = 0.0
+    for lvl in range(len(chain) - 1, 0, -1):
+        run = _iterate(chain[lvl], q, tol, 20_000, check_every)
+        work += run.it * chain[lvl].w.size / s.w.size
+        q = _prolong(chain[lvl - 1], chain[lvl], run.q)
+    return q, len(chain) - 1, int(round(work))
+
+
+@dataclass
+class _Polished:
+    u: np.ndarray
+    rel: float
+    gap_abs: float
+    primal: float
+    labels: np.ndarray
+    n_plugs: int
+    delta: float
+
+
+def _polish_candidates(s: _Setup, u: np.ndarray, q: np.ndarray, gap_abs: float,
+                       tol: float = 0.0) -> _Polished | None:  # fmt: skip
+    """The best plug polish of ``u`` over a ladder of merge thresholds δ (lowest gap).
+
+    Interior faces with ``|Δu| ≤ δ`` join cells into regions; each region of ≥ 2 cells is
+    replaced by its mass-weighted mean (for ``u = u(q)`` that is the region's momentum balance
+    with the boundary fluxes of ``q``).  The gap of each candidate is re-evaluated with the
+    same dual, ``½‖Δu‖²_M`` included, so it is certified.  δ runs down from ``2ε``,
+    ``ε = √(2 gap_abs / m_min)`` (every cell is within ε of u*), by factors of √10 over
+    ``_LADDER`` values (the gap is not monotone in δ: true small steps of u* merge at large
+    δ), stopping early once a candidate reaches ``tol``.
+    """
     inside = s.inside_bool
-    eps = np.sqrt(2.0 * max(info.gap_abs, 0.0) / s.mass[inside].min())
-    for delta in 2.0 * eps * 10.0 ** -np.arange(0, 8, 1.5):
+    m_in = s.mass[inside]
+    mu = m_in * u[inside]
+    eps = np.sqrt(2.0 * max(gap_abs, 0.0) / m_in.min())
+    labels = np.empty(s.shape, dtype=np.int64)
+    best: _Polished | None = None
+    k_prev = -1
+    for delta in 2.0 * eps * 10.0 ** (-0.5 * np.arange(_LADDER)):
         if delta == 0.0:
             break
-        _, labels = _components(s, u, delta)
-        labels = labels.reshape(s.shape)
+        k = K.label_regions(u, s.inside, s.fx, s.fy, delta, labels)
+        if k == k_prev:
+            continue  # the partitions are nested in δ: same count, same partition
+        k_prev = k
         lab = labels[inside]
-        counts = np.bincount(lab)
-        mw = np.bincount(lab, weights=s.mass[inside] * u[inside])
-        mm = np.bincount(lab, weights=s.mass[inside])
-        mm[mm == 0] = 1.0  # labels of outside cells
+        counts = np.bincount(lab, minlength=k)
         multi = counts[lab] >= 2
         if not multi.any():
-            return
-        value = mw / mm
+            break
+        value = np.bincount(lab, weights=mu, minlength=k) / np.bincount(lab, m_in, minlength=k)
         if s.walls:
             # a region held by frictional walls that all move at one velocity V, and within δ
             # of it, is a stagnant zone: it sits at V exactly (kept only if the gap allows)
             on_wall = (s.cw.max(axis=0) > 0)[inside]
             v_in = s.vw[inside]
-            big = np.full(counts.size, np.inf)
-            v_lo = big.copy()
-            v_hi = -big
+            v_lo = np.full(k, np.inf)
+            v_hi = np.full(k, -np.inf)
             np.minimum.at(v_lo, lab[on_wall], v_in[on_wall])
             np.maximum.at(v_hi, lab[on_wall], v_in[on_wall])
             snap = (v_lo == v_hi) & (np.abs(value - v_lo) <= delta)
             value = np.where(snap, v_lo, value)
         cand = u.copy()
-        vals = cand[inside]
-        vals[multi] = value[lab[multi]]
-        cand[inside] = vals
+        cand[inside] = np.where(multi, value[lab], u[inside])
         local, primal = s.gap(cand, q)
-        d = cand - u
-        gap_abs = local + 0.5 * float(np.sum(s.mass[inside] * d[inside] ** 2))
-        rel = gap_abs / max(abs(primal), _TINY)
-        if rel <= tol:
-            u[...] = cand
-            # region ids 0..k-1 (singleton cells are regions of their own), -1 outside
-            full = np.full(s.shape, -1, dtype=np.int64)
-            _, dense = np.unique(lab, return_inverse=True)
-            full[inside] = dense
-            info.plug_labels = full
-            info.n_plugs = int(np.count_nonzero(counts >= 2))
-            info.polished = True
-            info.gap, info.gap_abs, info.primal = rel, gap_abs, primal
-            info.message += f"; plugs polished (δ = {delta:.2e}, relative gap {rel:.3e})"
-            return
-    info.message += "; polish rejected by the gap certificate (kept the unpolished field)"
+        d = (cand - u)[inside]
+        g_abs = local + 0.5 * float(np.sum(m_in * d * d))
+        rel = g_abs / max(abs(primal), _TINY)
+        if best is None or rel < best.rel:
+            n_plugs = int(np.count_nonzero(counts >= 2))
+            best = _Polished(cand, rel, g_abs, primal, labels.copy(), n_plugs, float(delta))
+            if rel <= tol:
+                break
+    return best
+
+
+def _apply_polish(info: TV2DInfo, u: np.ndarray, p: _Polished) -> None:
+    u[...] = p.u
+    info.plug_labels = p.labels
+    info.n_plugs = p.n_plugs
+    info.polished = True
+    info.gap, info.gap_abs, info.primal = p.rel, p.gap_abs, p.primal
+    info.message += f"; plugs polished (δ = {p.delta:.2e}, relative gap {p.rel:.3e})"
+
+
+def _polish(s: _Setup, u: np.ndarray, q: np.ndarray, tol: float, info: TV2DInfo) -> None:
+    """Polish ``u`` in place if a certified candidate reaches ``tol`` (see above)."""
+    p = _polish_candidates(s, u, q, info.gap_abs)
+    if p is not None and p.rel <= tol:
+        _apply_polish(info, u, p)
+    else:
+        info.message += "; polish rejected by the gap certificate (kept the unpolished field)"

@@ -257,14 +257,14 @@ def assemble(
 
 
 def build_dataset(sim, state) -> xr.Dataset:
-    """Dataset of a grid-solver run (see module docstring)."""
+    """Dataset of a grid-solver run (see module docstring); duct runs: 2D layout."""
     solver = sim.solver
+    if getattr(solver, "name", "") == "duct":
+        from davinci_fluids.simulation.results_duct import build_duct_dataset
+
+        return build_duct_dataset(sim, state)
     snaps = state.snapshots
-    times = np.array(snaps.time)
-    velocity = np.array(snaps.velocity)
-    flux = np.array(snaps.flux)
-    step_dt = np.array(snaps.step_dt)
-    impulse = np.array(snaps.forcing_impulse)
+    times, velocity, flux, step_dt, impulse = snaps.arrays()
     dx = solver.channel.dx
     periodic = solver.channel.periodic
     plug_map, rows, events = grid_plug_records(

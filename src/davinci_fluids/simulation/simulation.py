@@ -23,8 +23,9 @@ from tqdm.auto import tqdm
 
 from davinci_fluids.analysis.budgets import Budget
 from davinci_fluids.errors import ConfigError, SimulationError
-from davinci_fluids.model.profiles import Profile, ProfileSpec, as_profile
+from davinci_fluids.model.profiles import Profile, ProfileSpec
 from davinci_fluids.solvers.channel_grid import ChannelGridSolver
+from davinci_fluids.solvers.duct import DuctSolver
 
 CHECKPOINT_NAME = "checkpoint.pkl"
 
@@ -78,6 +79,11 @@ class Snapshots:
     forcing_impulse: list[np.ndarray] = field(default_factory=list)
     budget: list[dict[str, float]] = field(default_factory=list)
 
+    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(time, velocity, flux, step_dt, forcing_impulse) stacked over the snapshots."""
+        return (np.array(self.time), np.array(self.velocity), np.array(self.flux),
+                np.array(self.step_dt), np.array(self.forcing_impulse))  # fmt: skip
+
     def append(self, t, velocity, flux, step_dt, impulse, budget: Budget) -> None:
         self.time.append(float(t))
         self.velocity.append(velocity.copy())
@@ -100,6 +106,11 @@ class LoopState:
     snapshots: Snapshots
     steps_done: int = 0
     status: str = "running"
+    #: (t, relative gap, iterations, absolute gap, polished) of every certified step (duct
+    #: solver; empty otherwise)
+    step_log: list[tuple[float, float, int, float, int]] = field(default_factory=list)
+    #: the stepper's own state between steps (the duct's warm-start dual), for resuming
+    solver_state: Any = None
 
 
 def _atomic_pickle(obj: Any, path: Path) -> None:
@@ -121,15 +132,16 @@ def load_checkpoint(directory: str | os.PathLike) -> LoopState:
 
 
 class Simulation:
-    """Time integration of a channel flow, returning an :class:`xarray.Dataset`.
+    """Time integration of a channel or duct flow, returning an :class:`xarray.Dataset`.
 
     Parameters
     ----------
     solver
-        A stepper (:class:`ChannelGridSolver`).
+        A stepper: :class:`ChannelGridSolver` or
+        :class:`~davinci_fluids.solvers.duct.DuctSolver`.
     initial_velocity
-        v(x, 0) [m s⁻¹]: a number, an expression in ``x``, a callable or an array of cell
-        values.
+        v(x, 0) (duct: v(x, y, 0)) [m s⁻¹]: a number, an expression, a callable or an array
+        of cell values.
     t_end
         Final time [s], > 0.
     dt
@@ -149,7 +161,7 @@ class Simulation:
 
     def __init__(
         self,
-        solver: ChannelGridSolver,
+        solver: ChannelGridSolver | DuctSolver,
         initial_velocity: ProfileSpec | Profile | np.ndarray,
         *,
         t_end: float,
@@ -165,14 +177,7 @@ class Simulation:
         self.plan = step_plan(self.times, dt)
         self.dt = float(dt)
         self.t_end = float(t_end)
-        if isinstance(initial_velocity, np.ndarray) and initial_velocity.ndim == 1:
-            v0 = np.asarray(initial_velocity, dtype=float)
-            if v0.shape != solver.x.shape:
-                raise ConfigError("initial.velocity", f"array must have {solver.x.size} values")
-        else:
-            v0 = as_profile(initial_velocity, ("x",), "initial.velocity")(x=solver.x)
-        if not np.all(np.isfinite(v0)):
-            raise ConfigError("initial.velocity", "must be finite at every cell centre")
+        v0 = solver.initial_velocity(initial_velocity)
         self.initial = v0
         self.checkpoint_dir = Path(checkpoint_dir) if checkpoint_dir is not None else None
         if int(checkpoint_every) < 1:
@@ -187,12 +192,13 @@ class Simulation:
         mass = self.solver.mass
         budget = Budget.initial(self.initial, mass)
         snaps = Snapshots()
-        n = self.initial.size
-        snaps.append(0.0, self.initial, np.full(n + 1, np.nan), np.nan, np.zeros(n), budget)
+        snaps.append(0.0, self.initial, self.solver.blank_flux(), np.nan,
+                     np.zeros_like(self.initial), budget)  # fmt: skip
         return LoopState(0, 0, 0.0, self.initial.copy(), budget, Budget(**budget.as_dict()), snaps)
 
     def _checkpoint(self, state: LoopState) -> None:
         if self.checkpoint_dir is not None:
+            state.solver_state = self.solver.get_state()
             self.checkpoint_dir.mkdir(parents=True, exist_ok=True)
             _atomic_pickle(state, self.checkpoint_dir / CHECKPOINT_NAME)
 
@@ -207,6 +213,8 @@ class Simulation:
         from davinci_fluids.simulation.results import build_dataset
 
         state = resume if resume is not None else self._fresh_state()
+        if resume is not None:
+            self.solver.set_state(resume.solver_state)
         self.state = state
         total = sum(steps for steps, _ in self.plan)
         solver = self.solver
@@ -228,16 +236,16 @@ class Simulation:
                         raise SimulationError(
                             f"{exc} (in the step from t = {state.t:.6g}); the last good snapshot is kept"
                         ) from None
+                    except SimulationError as exc:  # e.g. a gap that cannot be certified
+                        state.status = f"failed at t = {state.t:.6g}: {exc}"
+                        raise SimulationError(f"{exc}; the last good snapshot is kept") from None
                     if not np.all(np.isfinite(result.velocity)):
                         state.status = f"failed at t = {state.t:.6g}: non-finite velocity"
                         raise SimulationError(
                             f"non-finite velocity after the step from t = {state.t:.6g} "
                             f"(dt = {dt:.3g}); the last good snapshot is kept"
                         )
-                    state.budget.add_step(
-                        before, result.velocity, solver.mass, result.forcing_impulse,
-                        result.flux, solver.wall_velocities(state.t + dt), solver.channel.periodic,
-                    )  # fmt: skip
+                    solver.update_budget(state.budget, before, result, state.t + dt)
                     state.velocity = result.velocity
                     state.step_in_interval += 1
                     state.steps_done += 1
@@ -246,6 +254,12 @@ class Simulation:
                     bar.update(1)
                     if state.step_in_interval == steps:
                         state.t = float(self.times[state.interval + 1])
+                    if hasattr(result, "gap"):  # a certified (iterative) step: keep its gap
+                        state.step_log.append(
+                            (state.t, result.gap, result.iterations, result.gap_abs,
+                             int(result.polished))
+                        )  # fmt: skip
+                    if state.step_in_interval == steps:
                         state.snapshots.append(
                             state.t, state.velocity, result.flux, dt, result.forcing_impulse,
                             state.budget,

@@ -32,6 +32,7 @@ import numpy as np
 from davinci_fluids.errors import ConfigError
 from davinci_fluids.geometry.channel import Channel
 from davinci_fluids.model.material import DaVinciMaterial, Forcing
+from davinci_fluids.model.profiles import as_profile
 from davinci_fluids.prox import tv1d
 
 
@@ -122,6 +123,37 @@ class ChannelGridSolver:
         else:
             self.seam_capacity = 0.0
         self._uniform_mass = bool(np.all(self.mass == self.mass[0]))
+
+    # --- the loop's interface (shared with the duct solver) --------------------------------
+    def initial_velocity(self, spec) -> np.ndarray:
+        """v(x, 0) on the cells [m s⁻¹]: number, expression in x, callable or array."""
+        if isinstance(spec, np.ndarray) and spec.ndim == 1:
+            v0 = np.asarray(spec, dtype=float)
+            if v0.shape != self.x.shape:
+                raise ConfigError("initial.velocity", f"array must have {self.x.size} values")
+        else:
+            v0 = as_profile(spec, ("x",), "initial.velocity")(x=self.x)
+        if not np.all(np.isfinite(v0)):
+            raise ConfigError("initial.velocity", "must be finite at every cell centre")
+        return v0
+
+    def blank_flux(self) -> np.ndarray:
+        """The face-flux record of t = 0 (no step has acted yet)."""
+        return np.full(self.x.size + 1, np.nan)
+
+    def get_state(self) -> None:
+        """The stepper keeps no state between steps (checkpoints store nothing for it)."""
+        return None
+
+    def set_state(self, state) -> None:
+        del state
+
+    def update_budget(self, budget, before: np.ndarray, result: StepResult, t_new) -> None:
+        """Accumulate one step into a :class:`~davinci_fluids.analysis.budgets.Budget`."""
+        budget.add_step(
+            before, result.velocity, self.mass, result.forcing_impulse, result.flux,
+            self.wall_velocities(t_new), self.channel.periodic,
+        )  # fmt: skip
 
     def forcing_impulse(self, t_new: float, dt: float) -> np.ndarray:
         """Impulse per area of gravity and body force over a step ending at t_new [Pa s]."""

@@ -1,0 +1,43 @@
+"""What every benchmark script shares: the machine-load estimate and RESULTS.md sections."""
+
+from __future__ import annotations
+
+import os
+import re
+import time
+from pathlib import Path
+
+
+def cpu_snapshot() -> tuple[float, float, float]:
+    """(machine busy CPU seconds, this process's CPU seconds, wall) for a load estimate."""
+    busy = float("nan")
+    try:
+        f = Path("/proc/stat").read_text().splitlines()[0].split()[1:]
+        v = [int(x) for x in f]
+        # user nice system idle iowait irq softirq steal
+        busy = (v[0] + v[1] + v[2] + v[5] + v[6]) / os.sysconf("SC_CLK_TCK")
+    except (OSError, ValueError, IndexError):
+        pass
+    t = os.times()
+    return busy, t.user + t.system, time.perf_counter()
+
+
+def other_load(a: tuple[float, float, float], b: tuple[float, float, float]) -> float:
+    """Average number of cores that OTHER processes kept busy between two snapshots."""
+    wall = b[2] - a[2]
+    return max(0.0, ((b[0] - a[0]) - (b[1] - a[1])) / wall) if wall > 0 else float("nan")
+
+
+def write_section(section: str, text: str, path: Path) -> None:
+    """Replace (or append) the ``section`` heading and its body in a results file."""
+    body = f"{section}\n\n{text.strip()}\n"
+    if path.exists():
+        old = path.read_text()
+        pat = re.compile(rf"^{re.escape(section)}\s*$.*?(?=^## |\Z)", re.M | re.S)
+        if pat.search(old):
+            new = pat.sub(lambda _m: body + "\n", old, count=1)
+        else:
+            new = old.rstrip() + "\n\n" + body
+    else:
+        new = "# Benchmark results\n\n" + body
+    path.write_text(new.rstrip() + "\n")

@@ -1,0 +1,422 @@
+"""Duct cross-section solver: each implicit Euler step is one certified 2D weighted TV prox.
+
+Discretisation (THEORY.md §3, "The duct cross-section").  The flow is v(x, y, t) ẑ on a
+uniform grid of square cells of side h over the section's mask.  Integrating
+ρ ∂ₜv = ρg + f + ∇·(γp ∇v/|∇v|) over a cell (per unit length of duct) and a step, implicitly
+in the friction, gives the optimality conditions of
+
+.. math::
+
+    u^{n+1} = \\operatorname{argmin}_u \\tfrac12\\sum_c m_c (u_c - w_c)^2
+        + \\mathrm{TV}_\\lambda(u) + \\sum_{f\\in\\text{walls}} c_f\\,|u_{c(f)} - V_w|,
+
+with m_c = ρ_c h², w_c = u_c^n + Δt(g + f_c/ρ_c), λ_c = Δt γ p_c h (a difference of u over a
+face, divided by h and times the face area h², is h·|Δu|), and wall capacities
+c_f = Δt γ_w p_c h on every wall face.  :func:`davinci_fluids.prox.tv2d` solves it to a
+certified relative duality gap (no regularisation of the friction) with the upwind TV of
+Chambolle–Levine–Lucier; its plug polish makes plugs exactly uniform, and a region jammed
+against the wall exactly equal to the wall velocity.
+
+The dual variable of the solve is the friction impulse: on an interior face it is the
+Coulomb flux Δt γp·n·∇v/|∇v| times the face length, on a wall face −Δt γ_w p·sgn(v − V_w)
+(set-valued where the slip is 0).  :meth:`DuctSolver.step` recovers from it the net friction
+impulse of every cell, which gives exact discrete budgets and plug forces as boundary
+integrals (FrictionForce).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from scipy import ndimage
+
+from davinci_fluids.errors import ConfigError, SimulationError
+from davinci_fluids.geometry.duct import Duct
+from davinci_fluids.model.material import DaVinciMaterial, Forcing
+from davinci_fluids.model.profiles import Profile, ProfileSpec, as_profile
+from davinci_fluids.prox.tv2d import tv2d
+
+#: smallest relative gap accepted: below ~1e-13 the gap of a double-precision pair is
+#: dominated by rounding of P(u) itself, so the certificate could never be met
+MIN_TOLERANCE = 1e-13
+
+
+@dataclass(frozen=True)
+class DuctStepResult:
+    """One implicit duct step.
+
+    Attributes
+    ----------
+    velocity : (ny, nx) new cell velocities [m s⁻¹] (0 outside the section).
+    flux : (ny, nx) net friction impulse on each cell over the step, per unit duct length
+        [N s m⁻¹]: interior Coulomb fluxes and wall friction (recovered from the dual).
+    forcing_impulse : (ny, nx) impulse of gravity and body force on each cell [N s m⁻¹].
+    wall_impulse : float, total impulse of wall friction on the flow [N s m⁻¹].
+    wall_work : float, work of the moving walls on the flow [J m⁻¹].
+    dissipation : float, Coulomb dissipation of the step [J m⁻¹] (≥ 0).
+    gap : float, certified relative duality gap of the step.
+    gap_abs : float, absolute gap [J m⁻¹]; bounds ½‖u − u*‖²_M.
+    iterations : int, dual iterations of the solve.
+    polished : bool, whether the plugs were made exactly uniform.
+    """
+
+    velocity: np.ndarray
+    flux: np.ndarray
+    forcing_impulse: np.ndarray
+    wall_impulse: float
+    wall_work: float
+    dissipation: float
+    gap: float
+    gap_abs: float
+    iterations: int
+    polished: bool
+
+
+def upwind_adjoint(q: np.ndarray, periodic: tuple[bool, bool] = (False, False)) -> np.ndarray:
+    """Kᵀq of the upwind TV's dual field: the net outflow of friction impulse of each cell.
+
+    ``q[0..3]`` are the non-negative duals of (u_c − u_E), (u_c − u_W), (u_c − u_N),
+    (u_c − u_S) on tv2d's axes (E/W along axis 0, N/S along axis 1); entries on faces that are
+    not interior are 0, so wrapping with ``np.roll`` brings in zeros unless the axis is
+    periodic.  ``(Kᵀq)_c = Σ_d q_{c,d} − Σ_d q_{d,c}``.
+    """
+    del periodic  # np.roll wraps; non-interior entries are zero (see above)
+    out = q[0] + q[1] + q[2] + q[3]
+    out -= np.roll(q[0], 1, axis=0)  # the west neighbour's E entry points at c
+    out -= np.roll(q[1], -1, axis=0)
+    out -= np.roll(q[2], 1, axis=1)
+    out -= np.roll(q[3], -1, axis=1)
+    return out
+
+
+class DuctSolver:
+    """Certified implicit-Euler stepper of the duct flow v(x, y, t) ẑ.
+
+    Parameters
+    ----------
+    material
+        ρ, p (``normal_stress``, the isotropic lateral stress) and γ; profiles in x, y.
+    forcing
+        Gravity g along the duct and an optional body force f(x, y, t).
+    duct
+        The cross-section (:class:`~davinci_fluids.geometry.duct.Duct`); its cells must be
+        square (dx = dy).
+    tolerance
+        Certified relative duality gap of every step (default 1e-8).
+    max_iter
+        Iteration cap of one step's solve.
+
+    Notes
+    -----
+    Every step warm-starts the dual from the previous step's (scaled by the ratio of step
+    sizes, since the dual is an impulse ∝ Δt).  A step whose gap cannot reach ``tolerance``
+    raises :class:`~davinci_fluids.errors.SimulationError`; it never returns an uncertified
+    field.
+    """
+
+    name = "duct"
+
+    def __init__(
+        self,
+        material: DaVinciMaterial,
+        forcing: Forcing,
+        duct: Duct,
+        *,
+        tolerance: float = 1e-8,
+        max_iter: int = 200_000,
+    ) -> None:
+        if not (np.isfinite(tolerance) and MIN_TOLERANCE <= tolerance < 1):
+            raise ConfigError(
+                "run.tolerance",
+                f"must be a relative duality gap in [{MIN_TOLERANCE:g}, 1) (smaller gaps "
+                f"cannot be certified in double precision), got {tolerance!r}",
+            )
+        h = duct.dx
+        if abs(duct.dx - duct.dy) > 1e-9 * max(duct.dx, duct.dy):
+            raise ConfigError(
+                "geometry.cells",
+                f"duct cells must be square (dx = dy), got dx = {duct.dx:.6g}, "
+                f"dy = {duct.dy:.6g}; choose cells = [nx, ny] in the ratio of the box sides",
+            )
+        self.material = material
+        self.forcing = forcing
+        self.duct = duct
+        self.tolerance = float(tolerance)
+        self.max_iter = int(max_iter)
+        self.h = h
+        self.mask = duct.mask
+        self.X, self.Y = np.meshgrid(duct.x_centers, duct.y_centers)
+        inside = self.mask
+        rho = np.ones(inside.shape)
+        p = np.zeros(inside.shape)
+        rho[inside] = material.density_at(self.X[inside], self.Y[inside])
+        p[inside] = material.normal_stress_at(self.X[inside], self.Y[inside])
+        self.density = rho
+        self.pressure = p
+        #: mass per unit length of duct of each cell [kg m⁻¹]
+        self.mass = np.where(inside, rho * h * h, 0.0)
+        #: Coulomb capacity per unit Δt of each cell's upwind group, γ p h [N m⁻¹]
+        self.capacity = np.where(inside, material.friction * p * h, 0.0)
+        wall = duct.wall
+        self.frictional_wall = wall.has_friction
+        # γ_w p per true length of wall: staircase faces are weighted down to the wall they
+        # digitise (Duct.wall_length_factor), else a round duct's wall is 27 % too strong
+        factor = duct.wall_length_factor()
+        self.wall_capacity = np.where(inside, wall.friction * p * h * factor, 0.0)
+        self.wall_cells = self._wall_cells()
+        self._dual: np.ndarray | None = None
+        self._dual_dt = 0.0
+
+    # --- geometry helpers ------------------------------------------------------------------
+    def _wall_cells(self) -> np.ndarray:
+        """Inside cells with at least one wall face (box edges count unless periodic)."""
+        m = self.mask
+        px, py = self.duct.periodic
+        pad = np.pad(m, 1, constant_values=False)
+        if px:
+            pad[1:-1, 0], pad[1:-1, -1] = m[:, -1], m[:, 0]
+        if py:
+            pad[0, 1:-1], pad[-1, 1:-1] = m[-1, :], m[0, :]
+        nb = pad[:-2, 1:-1] & pad[2:, 1:-1] & pad[1:-1, :-2] & pad[1:-1, 2:]
+        return m & ~nb
+
+    @property
+    def periodic(self) -> tuple[bool, bool]:
+        """(along axis 0 = y, along axis 1 = x) in tv2d's array order."""
+        px, py = self.duct.periodic
+        return (py, px)
+
+    # --- the loop's interface ------------------------------------------------------------
+    def initial_velocity(self, spec: ProfileSpec | Profile | np.ndarray) -> np.ndarray:
+        """v(x, y, 0) on the cells [m s⁻¹]: number, expression in x, y, callable or array."""
+        if isinstance(spec, np.ndarray) and spec.ndim == 2:
+            if spec.shape != self.mask.shape:
+                raise ConfigError(
+                    "initial.velocity", f"array must have shape (ny, nx) = {self.mask.shape}"
+                )
+            v0 = np.array(spec, dtype=float)
+        else:
+            prof = as_profile(spec, ("x", "y"), "initial.velocity")
+            v0 = np.zeros(self.mask.shape)
+            v0[self.mask] = prof(x=self.X[self.mask], y=self.Y[self.mask])
+        v0 = np.where(self.mask, v0, 0.0)
+        if not np.all(np.isfinite(v0)):
+            raise ConfigError("initial.velocity", "must be finite at every cell centre")
+        return v0
+
+    def blank_flux(self) -> np.ndarray:
+        """The flux record of t = 0 (no step has acted yet)."""
+        return np.full(self.mask.shape, np.nan)
+
+    def forcing_impulse(self, t_new: float, dt: float) -> np.ndarray:
+        """Impulse of gravity and body force on each cell over a step ending at t_new."""
+        impulse = self.mass * self.forcing.gravity * dt
+        if self.forcing.body_force is not None:
+            f = np.zeros(self.mask.shape)
+            f[self.mask] = self.forcing.body_force_at(self.X[self.mask], t_new, self.Y[self.mask])
+            impulse = impulse + dt * f * self.h * self.h
+        return impulse
+
+    def wall_velocity(self, t: float) -> float:
+        """V_w(t) [m s⁻¹]."""
+        return self.duct.wall.velocity_at(t)
+
+    def get_state(self) -> dict[str, Any]:
+        """What a checkpoint needs for a bitwise-equal resume (the warm-start dual)."""
+        return {"dual": self._dual, "dual_dt": self._dual_dt}
+
+    def set_state(self, state: dict[str, Any] | None) -> None:
+        if state:
+            self._dual, self._dual_dt = state["dual"], state["dual_dt"]
+
+    def step(self, velocity: np.ndarray, t: float, dt: float) -> DuctStepResult:
+        """Advance from t to t + dt by one certified implicit Euler step."""
+        t_new = t + dt
+        inside = self.mask
+        impulse = self.forcing_impulse(t_new, dt)
+        w = np.where(inside, velocity + impulse / np.where(inside, self.mass, 1.0), 0.0)
+        v_wall = self.wall_velocity(t_new)
+        dual0 = None
+        if self._dual is not None:
+            dual0 = self._dual * (dt / self._dual_dt)
+        walls = self.frictional_wall
+        u, info = tv2d(
+            w,
+            dt * self.capacity,
+            mass=np.where(inside, self.mass, 1.0),
+            mask=inside,
+            wall_weight=dt * self.wall_capacity if walls else None,
+            wall_value=v_wall if walls else None,
+            tol=self.tolerance,
+            max_iter=self.max_iter,
+            dual0=dual0,
+            **self._periodic_kw(),
+        )
+        if not info.converged:
+            raise SimulationError(
+                f"run.tolerance: the step from t = {t:.6g} could not certify a relative gap "
+                f"of {self.tolerance:.1e} ({info.message}); raise run.tolerance, or lower "
+                f"run.dt or geometry.cells"
+            )
+        q = info.dual
+        self._dual, self._dual_dt = q, dt
+        u = np.where(inside, u, 0.0)
+        gap, gap_abs = float(info.gap), float(info.gap_abs)
+        q_wall = None
+        if walls:
+            q_wall, u, changed = self._balance_stagnant_zones(u, w, q, info.plug_labels)
+            if changed:
+                gap, gap_abs = self._certified_gap(u, w, dt, v_wall, q[:4], q_wall)
+                if gap > self.tolerance:  # cannot happen within the polish's margin; be safe
+                    raise SimulationError(
+                        f"run.tolerance: the step from t = {t:.6g} lost its certificate "
+                        f"(gap {gap:.2e}) when a stagnant zone was released"
+                    )
+        flux, wall_impulse, wall_work, dissipation = self._impulses(u, q, q_wall, v_wall)
+        return DuctStepResult(
+            velocity=u,
+            flux=flux,
+            forcing_impulse=impulse,
+            wall_impulse=wall_impulse,
+            wall_work=wall_work,
+            dissipation=dissipation,
+            gap=gap,
+            gap_abs=gap_abs,
+            iterations=int(info.iterations),
+            polished=bool(info.polished),
+        )
+
+    def update_budget(self, budget, before: np.ndarray, result: DuctStepResult, t_new) -> None:
+        """Accumulate one step into a :class:`~davinci_fluids.analysis.budgets.Budget`."""
+        del t_new  # the wall work is already in the result
+        budget.add_step_terms(
+            result.velocity, self.mass, result.forcing_impulse,
+            wall_impulse=result.wall_impulse, wall_work=result.wall_work,
+            dissipation=result.dissipation,
+            numerical=float(0.5 * np.sum(self.mass * (result.velocity - before) ** 2)),
+        )  # fmt: skip
+
+    def _periodic_kw(self) -> dict[str, Any]:
+        if any(self.duct.periodic):
+            return {"periodic": self.periodic}
+        return {}
+
+    def _balance_stagnant_zones(self, u, w, q, labels):
+        """Wall duals (and field) that balance every region's momentum exactly.
+
+        The polish replaces a region by its mass-weighted mean, which keeps the region's
+        momentum balance with the dual's boundary fluxes; a region snapped to the wall
+        velocity (a stagnant zone) changes its momentum by at most M δ.  The wall friction
+        on a stagnant zone is set-valued (it is held, not slipping), so the region's wall
+        duals are shifted to carry exactly the impulse that holds it.  The shift is spread
+        over the wall faces in proportion to their slack in the needed direction (c_f ∓ q_f),
+        so every dual stays within its capacity (a valid Coulomb flux).  A region without
+        enough slack is not held: it is slipping at less than δ, so it is released to its
+        mass-weighted mean (the plain polish).  Budgets and plug forces then close to
+        round-off.
+
+        Returns ``(q_wall, u, changed)``; ``changed`` means a region was released and the gap
+        must be certified again.
+        """
+        q_wall = np.array(q[4:8])
+        if labels is None:
+            return q_wall, u, False
+        inside = self.mask
+        z = upwind_adjoint(q[:4]) + q_wall.sum(axis=0)
+        u_of_q = np.where(inside, w - z / np.where(inside, self.mass, 1.0), 0.0)
+        residual = np.where(inside, self.mass * (u - u_of_q), 0.0)
+        cap = self._wall_face_capacity()
+        lab = np.where(inside, labels, -1)
+        ids = np.unique(lab[(lab >= 0) & (cap.sum(axis=0) > 0)])
+        if ids.size == 0:
+            return q_wall, u, False
+        # the wall impulse −Σ Δq_f must supply the region's residual Σ_R m (u − u(q)):
+        # a positive residual needs the duals lowered (slack c_f + q_f), a negative one raised
+        need = np.zeros(int(lab.max()) + 1)
+        need[ids] = ndimage.sum_labels(residual, lab, ids)
+        need_cell = np.where(lab >= 0, need[np.maximum(lab, 0)], 0.0)
+        up = need_cell[None] < 0
+        slack = np.maximum(np.where(up, cap - q_wall, cap + q_wall) * (cap > 0), 0.0)
+        total = np.zeros_like(need)
+        total[ids] = ndimage.sum_labels(slack.sum(axis=0), lab, ids)
+        total_cell = np.where(lab >= 0, total[np.maximum(lab, 0)], 0.0)
+        enough = total_cell >= np.abs(need_cell)
+        fraction = np.where(enough, np.abs(need_cell) / np.maximum(total_cell, 1e-300), 0.0)
+        q_wall = q_wall + np.where(up, 1.0, -1.0) * slack * fraction[None]
+        # regions that the wall cannot hold; a residual at round-off level needs nothing
+        scale = 64 * np.finfo(float).eps * (float(np.abs(self.mass * u_of_q).max()) + 1e-300)
+        release = ids[(total[ids] < np.abs(need[ids])) & (np.abs(need[ids]) > scale)]
+        if release.size == 0:
+            return q_wall, u, False
+        mass = np.where(inside, self.mass, 0.0)
+        mean = ndimage.sum_labels(mass * u_of_q, lab, release) / ndimage.sum_labels(
+            mass, lab, release
+        )
+        value = np.zeros_like(need)
+        value[release] = mean
+        freed = np.isin(lab, release)
+        return q_wall, np.where(freed, value[np.maximum(lab, 0)], u), True
+
+    def _certified_gap(self, u, w, dt, v_wall, q_tv, q_wall) -> tuple[float, float]:
+        """(relative, absolute) duality gap of (u, q), evaluated by the readable twin."""
+        from davinci_fluids.prox._tv2d_reference import Problem, gap_terms
+
+        inside = self.mask
+        prob = Problem(
+            w, dt * self.capacity, np.where(inside, self.mass, 1.0), inside, "upwind",
+            self._wall_face_capacity(), np.full(inside.shape, v_wall), **self._periodic_kw(),
+        )  # fmt: skip
+        local, tv, fid = gap_terms(prob, u, np.concatenate([q_tv, q_wall]))
+        z = upwind_adjoint(q_tv) + q_wall.sum(axis=0)
+        u_of_q = np.where(inside, w - z / np.where(inside, self.mass, 1.0), 0.0)
+        gap_abs = local + 0.5 * float(np.sum(self.mass * (u - u_of_q) ** 2))
+        return gap_abs / max(abs(tv + fid), 1e-300), gap_abs
+
+    def _wall_face_capacity(self) -> np.ndarray:
+        """(4, n0, n1) capacities of the E, W, N, S wall faces of each cell at the last Δt.
+
+        A face is a wall face when its neighbour is outside the section or beyond the array
+        edge of a non-periodic axis (tv2d's convention; E/W along axis 0, N/S along axis 1).
+        """
+        m = self.mask
+        per0, per1 = self.periodic
+        out = np.zeros((4, *m.shape), dtype=bool)
+        for k, (shift, axis, periodic) in enumerate(
+            ((-1, 0, per0), (1, 0, per0), (-1, 1, per1), (1, 1, per1))
+        ):
+            neighbour = np.roll(m, shift, axis=axis)
+            if not periodic:  # the rolled-in row/column is beyond the edge: outside
+                edge = [slice(None), slice(None)]
+                edge[axis] = -1 if shift == -1 else 0
+                neighbour[tuple(edge)] = False
+            out[k] = m & ~neighbour
+        return out * (self._dual_dt * self.wall_capacity)[None]
+
+    def _impulses(self, u, q, q_wall, v_wall):
+        """Per-cell friction impulse, wall impulse and work, Coulomb dissipation (from q)."""
+        inside = self.mask
+        z = upwind_adjoint(q[:4])
+        wall_impulse = wall_work = 0.0
+        # Coulomb dissipation is the dual pairing <K u − b, q>: per upwind group
+        # Σ_d q_{c,d}(u_c − u_d) ≥ 0, and q_f (u − V) on wall faces
+        diffs = np.stack(
+            [
+                u - np.roll(u, -1, axis=0),
+                u - np.roll(u, 1, axis=0),
+                u - np.roll(u, -1, axis=1),
+                u - np.roll(u, 1, axis=1),
+            ]
+        )
+        dissipation = float(np.sum(q[:4] * diffs))
+        if q_wall is not None:
+            z = z + q_wall.sum(axis=0)
+            wall_impulse = -float(np.sum(q_wall))
+            wall_work = v_wall * wall_impulse
+            dissipation += float(np.sum(q_wall * (u - v_wall)[None] * inside[None]))
+        flux = np.where(inside, -z, 0.0)
+        return flux, wall_impulse, wall_work, dissipation
+
+
+__all__ = ["MIN_TOLERANCE", "DuctSolver", "DuctStepResult", "upwind_adjoint"]

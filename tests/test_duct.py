@@ -1,0 +1,277 @@
+"""The duct solver against exact results: calibrable sets, the paraboloid law, jamming, budgets.
+
+Exact results from THEORY.md §4 and docs/duct.md; every tolerance below is set from a
+measured error, and the refinement tests assert that the error shrinks.
+"""
+
+import numpy as np
+import pytest
+
+import davinci_fluids as dv
+from davinci_fluids import analytic
+from davinci_fluids.analysis.budgets import energy_residual, momentum_residual
+from davinci_fluids.errors import ConfigError, SimulationError
+from davinci_fluids.geometry.duct import Duct
+from davinci_fluids.solvers.duct import DuctSolver
+
+XY = ("x", "y")
+
+
+def duct_run(duct, *, gravity=0.0, friction=1.0, v0=0.0, t_end=0.05, dt=5e-4, snapshots=11,
+             tolerance=1e-8, density=1.0, pressure=1.0, body_force=None, **kw):  # fmt: skip
+    material = dv.DaVinciMaterial(density, pressure, friction, coordinates=XY)
+    forcing = dv.Forcing(gravity, body_force=body_force, coordinates=XY)
+    solver = DuctSolver(material, forcing, duct, tolerance=tolerance)
+    sim = dv.Simulation(solver, v0, t_end=t_end, dt=dt, snapshots=snapshots, progress=False, **kw)
+    return solver, sim.run()
+
+
+def test_calibrable_disc_falls_at_constant_rate_and_converges():
+    """Disc C of radius R in a free round duct: height 1 − (γp/ρ)(Per/|C|) t (THEORY.md §4.5).
+
+    The annulus around it is calibrable too (docs/tv2d.md), so the two-level field stays
+    exact step after step; the error is the digitisation of the two circles only.
+    """
+    R, R_out, t_end = 0.4, 0.9, 0.05
+    errors = []
+    for n in (32, 64):
+        duct = Duct.disk(R_out, (n, n))
+        _, ds = duct_run(duct, v0=lambda x, y: (x**2 + y**2 < R**2) * 1.0, t_end=t_end,
+                         dt=0.01, snapshots=6)  # fmt: skip
+        t = ds.time.values
+        centre = ds.velocity.values[:, n // 2, n // 2]
+        exact = 1.0 - 2.0 * t / R
+        errors.append(np.max(np.abs(centre - exact)))
+        ring = ds.velocity.values[-1][(np.hypot(*np.meshgrid(duct.x_centers, duct.y_centers))
+                                       > R + 3 * duct.dx) & duct.mask]  # fmt: skip
+        assert np.ptp(ring) == 0.0  # the annulus is one exact plug
+        assert ring[0] == pytest.approx(2 * R * t_end / (R_out**2 - R**2), rel=0.1)
+    order = np.log2(errors[0] / errors[1])
+    print(f"calibrable disc: centre-height errors {errors}, order {order:.2f}")
+    assert errors[1] < 0.01 and errors[1] < errors[0]
+
+
+def paraboloid_radius_2d(n, radius=0.7):
+    """Equivalent radius of the central plug of v₀ = 1 − α r²/x₀² in a free round duct."""
+    duct = Duct.disk(radius, (n, n))
+    _, ds = duct_run(duct, gravity=9.81, friction=0.5, v0="1 - 0.5*(x**2 + y**2)/0.25")
+    centre = (
+        (ds.plug_centroid_x.values**2 + ds.plug_centroid_y.values**2 < duct.dx**2)
+        & (ds.plug_time.values >= 0.02)
+        & (ds.plug_touches_wall.values == 0)  # not the wall's ring plug (same centroid)
+    )
+    return ds.plug_time.values[centre], ds.plug_equivalent_radius.values[centre], ds
+
+
+def test_paraboloid_plug_law_2d_and_radial():
+    """R³ = 2γp x₀² t/(ρα) with the outer flow included (docs/axisymmetric.md), in 2D.
+
+    The radial 1D solver reproduces the law to 1e-4 (tests/test_pipe_radial.py and below).
+    In 2D the plug's extent along the grid axes matches the law to a cell, and its equivalent
+    radius √(area/π) converges to it slowly: the discrete TV's direction bias makes the plug
+    an octagon, short along the diagonals (measured: 11 % at 42², 7.6 % at 84²; docs/duct.md).
+    """
+    kw = dict(friction=0.5, normal_stress=1.0, density=1.0, alpha=0.5, x0=0.5)
+    errors = []
+    for n in (42, 84):
+        t, R, ds = paraboloid_radius_2d(n)
+        R_exact = analytic.paraboloid_plug_radius(t, **kw)
+        errors.append(np.max(np.abs(R / R_exact - 1)))
+        centre = (
+            np.isin(ds.plug_time.values, t)
+            & (ds.plug_touches_wall.values == 0)
+            & (np.hypot(ds.plug_centroid_x.values, ds.plug_centroid_y.values) < 1e-9)
+        )
+        half_x = 0.5 * (ds.plug_bbox_x1.values - ds.plug_bbox_x0.values)[centre]
+        h = 1.4 / n
+        assert np.all(np.abs(half_x - R_exact) <= h)  # along the axes: within one cell
+        V = ds.plug_velocity.values[centre]
+    V_exact = analytic.paraboloid_plug_velocity(t, U=1.0, gravity=9.81, **kw)
+    # the radial reduction of the same pipe
+    material = dv.DaVinciMaterial(1.0, 1.0, 0.5)
+    pipe = dv.ChannelGridSolver(material, dv.Forcing(9.81), dv.Channel(0.0, 0.7, 700),
+                                geometry="axisymmetric")  # fmt: skip
+    radial = dv.Simulation(pipe, "1 - 0.5*(x/0.5)**2", t_end=0.05, dt=5e-4, snapshots=11,
+                           progress=False).run()  # fmt: skip
+    sel = (radial.plug_left.values <= 1e-12) & np.isin(radial.plug_time.values, t)
+    R_radial = radial.plug_right.values[sel]
+    print(f"paraboloid: 2D equivalent-radius errors {np.round(errors, 4)} (n = 42, 84), order "
+          f"{np.log2(errors[0] / errors[1]):.2f}; radial {np.max(np.abs(R_radial / R_exact - 1)):.1e}; "
+          f"2D plug velocity {np.max(np.abs(V / V_exact - 1)):.1e}")  # fmt: skip
+    assert np.max(np.abs(R_radial / R_exact - 1)) < 1e-3
+    assert errors[1] < 0.09 and errors[1] < 0.8 * errors[0]
+    assert np.max(np.abs(V / V_exact - 1)) < 0.01
+
+
+def test_elliptic_maximum_grows_as_cube_root_with_self_similar_shape():
+    """v₀ = 1 − (x²/a² + y²/b²)/2: R_eq ∝ t^{1/3} and a shape that only scales (§4.4)."""
+    duct = Duct.rectangle((-1, 1), (-1, 1), (64, 64))
+    _, ds = duct_run(duct, v0="1 - 0.5*(x**2/0.25 + y**2)", t_end=0.08, dt=1e-3,
+                     snapshots=9)  # fmt: skip
+    sel = (np.hypot(ds.plug_centroid_x.values, ds.plug_centroid_y.values) < 1e-9) & (
+        ds.plug_time.values > 0.015
+    )
+    t, R = ds.plug_time.values[sel], ds.plug_equivalent_radius.values[sel]
+    slope = np.polyfit(np.log(t), np.log(R), 1)[0]
+    aspect = (ds.plug_bbox_x1.values - ds.plug_bbox_x0.values)[sel] / (
+        ds.plug_bbox_y1.values - ds.plug_bbox_y0.values
+    )[sel]
+    print(f"elliptic: exponent {slope:.4f}, aspect ratios {np.round(aspect, 3)}")
+    assert abs(slope - 1 / 3) < 0.03
+    assert np.ptp(aspect) < 0.15 * aspect.mean()  # self-similar: the aspect ratio is kept
+    assert aspect.mean() < 0.8  # narrower along x, where the curvature is 4× larger
+
+
+@pytest.mark.parametrize("friction", [0.5, 1.0])
+def test_round_duct_jams_below_threshold_and_slides_above(friction):
+    """g* = 2 min(γ, γ_w) p/(ρR) (docs/duct.md): exactly at rest below, rigid slide above."""
+    gamma_w, R = 0.5, 1.0
+    g_star = 2 * min(friction, gamma_w) / R
+    duct = Duct.disk(R, (64, 64), wall=dv.Wall("frictional", gamma_w, side="duct"))
+    _, below = duct_run(duct, gravity=0.97 * g_star, friction=friction, t_end=0.05, dt=0.01,
+                        snapshots=6)  # fmt: skip
+    assert np.all(below.velocity.values[:, duct.mask] == 0.0)  # exactly at rest
+    _, above = duct_run(duct, gravity=1.03 * g_star, friction=friction, t_end=0.05, dt=0.01,
+                        snapshots=6)  # fmt: skip
+    v = above.velocity.values[-1][duct.mask]
+    assert v.max() > 0
+    accel = v.max() / 0.05
+    # rigid slide at g − g* (to the 0.4 % threshold error of the 64² grid)
+    assert accel == pytest.approx(0.03 * g_star, abs=0.01 * g_star)
+    if friction > gamma_w:
+        assert np.ptp(v) == 0.0  # one rigid plug
+
+
+def test_square_duct_corners_stay_stagnant_while_the_middle_flows():
+    """γ = γ_w = 1, p = ρ = 1: flow starts at the Cheeger constant g_C = (2 + √π)/a (docs/duct.md).
+
+    From rest, u = t φ with φ the prox of the constant g (one implicit step is exact): its
+    top plateau g − g_C covers the Cheeger set (the square with corners rounded to
+    a/(2 + √π)), and the corners outside the union of discs of radius 1/g stay exactly at
+    rest.  The plateau converges at first order; the stagnant corners are exactly 0.
+    """
+    a = 1.0
+    g_cheeger = (2 + np.sqrt(np.pi)) / a
+    wall = dv.Wall("frictional", 1.0, side="duct")
+    _, jammed = duct_run(Duct.rectangle((0, a), (0, a), (48, 48), wall=wall),
+                         gravity=0.95 * g_cheeger, t_end=0.3, dt=0.1, snapshots=4)  # fmt: skip
+    assert np.all(jammed.velocity.values == 0.0)
+    g = 1.5 * g_cheeger
+    errors = []
+    for n in (32, 64):
+        _, ds = duct_run(Duct.rectangle((0, a), (0, a), (n, n), wall=wall), gravity=g,
+                         t_end=0.1, dt=0.1, snapshots=2)  # fmt: skip
+        phi = ds.velocity.values[-1] / 0.1
+        errors.append(abs(phi.max() - (g - g_cheeger)))
+        assert phi[n // 2, n // 2] == phi.max() == phi[0, n // 2]  # the plateau reaches the walls
+        for corner in (phi[0, 0], phi[0, -1], phi[-1, 0], phi[-1, -1]):
+            assert corner == 0.0  # stagnant zones
+        # at rest only near the corners: within the r × r corner squares, r = 1/g
+        X, Y = np.meshgrid((np.arange(n) + 0.5) / n, (np.arange(n) + 0.5) / n)
+        near = (np.minimum(X, 1 - X) < 1 / g + 1 / n) & (np.minimum(Y, 1 - Y) < 1 / g + 1 / n)
+        assert np.all(near[phi == 0.0])
+    order = np.log2(errors[0] / errors[1])
+    print(f"square duct: plateau errors {np.round(errors, 4)} (n = 32, 64), order {order:.2f}")
+    assert errors[1] < 0.1 and order > 0.7
+
+
+def test_budgets_close_with_moving_wall_body_force_and_fields():
+    """Momentum and energy identities of every step (THEORY.md §3), from the step's dual."""
+    duct = Duct.disk(1.0, (40, 40), wall=dv.Wall("frictional", 0.7, "0.3*sin(20*t)", side="duct"))
+    solver, ds = duct_run(
+        duct, gravity=1.0, friction=0.6, v0="sin(3*x)*cos(2*y)", t_end=0.1, dt=0.005,
+        density="1 + 0.3*x*y", pressure="1 + 0.2*y", body_force="2*sin(3*x)*cos(5*t)",
+        tolerance=1e-10,
+    )  # fmt: skip
+    from davinci_fluids.analysis.budgets import Budget
+
+    b0 = Budget(momentum=float(ds.momentum[0]), kinetic_energy=float(ds.kinetic_energy[0]))
+    scale = float(np.max(np.abs(ds.kinetic_energy))) + float(np.max(ds.dissipation_friction))
+    for j in range(1, ds.sizes["time"]):
+        b = Budget(**{name: float(ds[name][j]) for name in Budget.__dataclass_fields__})
+        assert abs(momentum_residual(b, b0)) < 1e-11 * max(1.0, abs(b.momentum))
+        assert abs(energy_residual(b, b0)) < 1e-11 * scale
+    assert np.all(np.diff(ds.dissipation_friction.values) >= 0)
+    assert np.all(np.diff(ds.dissipation_numerical.values) >= 0)
+    assert ds.impulse_walls.values[-1] != 0.0
+    assert np.all(ds.step_gap.values <= 1e-10)
+
+
+def test_plug_forces_are_boundary_integrals_of_the_step():
+    """(FrictionForce), (Accel): the boundary flux of the step's dual moves the plug's momentum.
+
+    The recorded acceleration, (friction force + gravity·mass)/mass, must equal the plug's
+    momentum change over the last step, Σ_plug m (u − v)/(M Δt), computed from the velocity
+    fields alone.
+    """
+    duct = Duct.disk(0.7, (42, 42))
+    solver, ds = duct_run(duct, gravity=9.81, friction=0.5, v0="1 - 2*(x**2 + y**2)",
+                          t_end=0.02, dt=1e-3, snapshots=[0.019, 0.02])  # fmt: skip
+    t = ds.plug_time.values
+    checked = 0
+    for rec in np.flatnonzero(t == 0.02):
+        pid = ds.plug_plug_id.values[rec]
+        cells = ds.plug_id.values[2] == pid
+        m = solver.mass[cells]
+        change = np.sum(m * (ds.velocity.values[2][cells] - ds.velocity.values[1][cells]))
+        expected = change / (m.sum() * 1e-3)
+        assert ds.plug_acceleration.values[rec] == pytest.approx(expected, rel=1e-9, abs=1e-9)
+        checked += 1
+    assert checked >= 2  # the central plug and the wall's ring
+    centre = (t == 0.02) & (np.hypot(ds.plug_centroid_x.values, ds.plug_centroid_y.values) < 1e-9)
+    centre &= ds.plug_touches_wall.values == 0
+    # the central plug is slowed by friction on its rim: force < 0, acceleration < g (PlugAccel)
+    assert ds.plug_friction_force.values[centre][0] < 0
+    assert ds.plug_acceleration.values[centre][0] < 9.81
+
+
+def test_resumed_duct_run_is_bitwise_equal(tmp_path):
+    """A checkpoint carries the warm-start dual: resuming reproduces the run exactly."""
+    from davinci_fluids.simulation.simulation import load_checkpoint
+
+    duct = Duct.disk(0.7, (24, 24))
+    _, full = duct_run(duct, gravity=1.0, friction=0.5, v0="1 - 2*(x**2 + y**2)",
+                       t_end=0.01, dt=1e-3, snapshots=3)  # fmt: skip
+    # run the first half, keep its checkpoint, and continue from it
+    _, _ = duct_run(duct, gravity=1.0, friction=0.5, v0="1 - 2*(x**2 + y**2)", t_end=0.01,
+                    dt=1e-3, snapshots=3, checkpoint_dir=tmp_path, checkpoint_every=1)  # fmt: skip
+    state = load_checkpoint(tmp_path)
+    assert state.status == "complete"
+    material = dv.DaVinciMaterial(1.0, 1.0, 0.5, coordinates=XY)
+    solver = DuctSolver(material, dv.Forcing(1.0, coordinates=XY), duct)
+    sim = dv.Simulation(solver, "1 - 2*(x**2 + y**2)", t_end=0.01, dt=1e-3, snapshots=3,
+                        progress=False)  # fmt: skip
+    import pickle
+
+    # rebuild the state of the first snapshot by running half and resuming
+    half = dv.Simulation(DuctSolver(material, dv.Forcing(1.0, coordinates=XY), duct),
+                         "1 - 2*(x**2 + y**2)", t_end=0.01, dt=1e-3, snapshots=3,
+                         progress=False)  # fmt: skip
+    half.plan = half.plan[:1]
+    half.run()
+    mid = pickle.loads(pickle.dumps(half.state))
+    mid.solver_state = half.solver.get_state()
+    resumed = sim.run(resume=mid)
+    assert np.array_equal(resumed.velocity.values, full.velocity.values, equal_nan=True)
+    assert np.array_equal(resumed.step_gap.values, full.step_gap.values)
+
+
+def test_bad_duct_input_is_refused():
+    duct = Duct.disk(1.0, (16, 16))
+    material = dv.DaVinciMaterial(1.0, 1.0, 0.5, coordinates=XY)
+    with pytest.raises(ConfigError, match="run.tolerance"):
+        DuctSolver(material, dv.Forcing(0.0, coordinates=XY), duct, tolerance=1e-15)
+    with pytest.raises(ConfigError, match="square"):
+        DuctSolver(material, dv.Forcing(0.0, coordinates=XY),
+                   Duct.rectangle((0, 2), (0, 1), (16, 16)))  # fmt: skip
+    with pytest.raises(ConfigError, match="material.density"):
+        DuctSolver(dv.DaVinciMaterial("1/(x - x)", 1.0, 0.5, coordinates=XY),
+                   dv.Forcing(0.0, coordinates=XY), duct)  # fmt: skip
+    with pytest.raises(ConfigError, match="no cells"):
+        Duct.from_mask(np.zeros((8, 8), bool))
+    # a gap that cannot be reached in the iteration budget: a clear error, not a wrong answer
+    solver = DuctSolver(material, dv.Forcing(1.0, coordinates=XY), duct, max_iter=3)
+    sim = dv.Simulation(solver, "1 - x**2 - y**2", t_end=0.01, dt=0.01, snapshots=2,
+                        progress=False)  # fmt: skip
+    with pytest.raises(SimulationError, match="could not certify"):
+        sim.run()
