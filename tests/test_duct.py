@@ -275,3 +275,31 @@ def test_bad_duct_input_is_refused():
                         progress=False)  # fmt: skip
     with pytest.raises(SimulationError, match="could not certify"):
         sim.run()
+
+
+def test_rectangle_periodic_in_x_is_the_channel():
+    """A duct periodic in x with data uniform in x is the 1D channel in y, exactly.
+
+    The 2D step must keep the field uniform in x (to the certificate) and reproduce the exact
+    taut-string channel solver; its plugs are the channel's plugs, as bands.
+    """
+    ny, nx = 64, 16
+    wall = dv.Wall("frictional", 0.3, side="duct")
+    duct = Duct.rectangle((0, 0.25), (0, 1), (nx, ny), wall=wall, periodic=(True, False))
+    _, ds = duct_run(duct, gravity=1.0, friction=0.5, v0="1 - 4*(y - 0.5)**2", t_end=0.1,
+                     dt=0.005, snapshots=3, tolerance=1e-10)  # fmt: skip
+    v = ds.velocity.values[-1]
+    assert np.abs(v - v[:, :1]).max() <= 1e-12
+    channel = dv.Channel(0.0, 1.0, ny, dv.Wall("frictional", 0.3, side="left"),
+                         dv.Wall("frictional", 0.3, side="right"))  # fmt: skip
+    solver = dv.ChannelGridSolver(dv.DaVinciMaterial(1.0, 1.0, 0.5), dv.Forcing(1.0), channel)
+    one = dv.Simulation(solver, "1 - 4*(x - 0.5)**2", t_end=0.1, dt=0.005, snapshots=3,
+                        progress=False).run()  # fmt: skip
+    assert np.abs(v[:, 0] - one.velocity.values[-1]).max() < 1e-10
+    last = ds.plug_time.values == 0.1
+    widths_2d = sorted(np.round((ds.plug_bbox_y1.values - ds.plug_bbox_y0.values)[last], 12))
+    last_1d = one.plug_time.values == 0.1
+    cells_1d = sorted(np.round(one.plug_cells.values[last_1d] / ny, 12))
+    assert widths_2d == cells_1d  # the same plugs, as bands across the periodic direction
+    band = ds.plug_bbox_y1.values[last] - ds.plug_bbox_y0.values[last]
+    assert ds.plug_area.values[last] == pytest.approx(band * 0.25, rel=1e-12)

@@ -75,27 +75,30 @@ def test_a_plug_across_a_periodic_edge_is_one_plug():
 def test_cells_chain_within_tol_even_when_the_ends_differ_more():
     tol = 1e-6
     u = np.arange(8 * 9, dtype=float).reshape(8, 9)  # steps of 1 and 9: nothing fused
-    u[2:4, 1:7] = 5.0 + 0.6 * tol * np.arange(6)  # each step 0.6 tol, ends 3 tol apart
+    u[2:5, 1:7] = 5.0 + 0.6 * tol * np.arange(6)  # each step 0.6 tol, ends 3 tol apart
     lab = find_plugs_2d(u, np.ones(u.shape, bool), tol=tol)
-    assert lab.max() == 0 and np.count_nonzero(lab == 0) == 12
+    assert lab.max() == 0 and np.count_nonzero(lab == 0) == 18
     assert np.ptp(u[lab == 0]) > tol
 
 
 def test_min_cells_and_the_mask_separate_regions():
-    u = np.arange(6 * 10, dtype=float).reshape(6, 10)
-    u[1, 1:4] = 7.0  # a 3-cell plateau
+    u = np.arange(7 * 10, dtype=float).reshape(7, 10)
+    u[0, 1:5] = 7.0  # a line of 4 equal cells with gradients across it: a level curve
     mask = np.ones(u.shape, bool)
-    assert np.all(find_plugs_2d(u, mask) == -1)  # default min_cells = 4
-    assert np.count_nonzero(find_plugs_2d(u, mask, min_cells=3) == 0) == 3
+    assert np.all(find_plugs_2d(u, mask, min_cells=1) == -1)  # no core cell: not a plug
+    u[0:2, 1:3] = 7.0  # now a 2×2 block at the wall: its wall-row cells are core cells
+    assert np.count_nonzero(find_plugs_2d(u, mask) == 0) == 6
+    assert np.all(find_plugs_2d(u, mask, min_cells=7) == -1)
     # one value on both sides of an outside column: two plugs (no face through the wall)
-    u[3:5, 2:9] = 1.0
+    u = np.arange(7 * 10, dtype=float).reshape(7, 10)
+    u[2:5, 2:9] = 1.0
     mask[:, 5] = False
     lab = find_plugs_2d(u, mask)
     assert lab.max() == 1 and np.all(lab[:, 5] == -1)
-    assert np.count_nonzero(lab == 0) == np.count_nonzero(lab == 1) == 6
+    assert np.count_nonzero(lab == 0) == np.count_nonzero(lab == 1) == 9
     # NaN cells are never fused
-    u[3, 2] = np.nan
-    assert np.count_nonzero(find_plugs_2d(u, mask) == 0) == 5
+    u[2, 2] = np.nan
+    assert np.count_nonzero(find_plugs_2d(u, mask) == 0) == 8
 
 
 # --- tracking -----------------------------------------------------------------------------------
@@ -211,7 +214,7 @@ def test_centroid_and_box_across_a_periodic_edge():
     assert min(r2["centroid_x"], 1.2 - r2["centroid_x"]) < 1e-12
     # a full band around the periodic direction: the whole box
     band = np.zeros(u.shape, bool)
-    band[4:6, :] = True
+    band[4:7, :] = True  # three rows: the middle row has ∇v = 0 in both directions
     u3 = X + 10 * Y
     u3[band] = 0.0
     (r3,) = plug_table_2d(

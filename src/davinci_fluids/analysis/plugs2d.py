@@ -133,7 +133,9 @@ def find_plugs_2d(
 
     Two inside cells sharing an interior face are *fused* when their velocities differ by at
     most ``tol``; a plug is a connected component of the fused-face graph (4-connectivity,
-    periodic wrap faces included).  This is chaining: cells a, c with |u_a − u_c| > tol are
+    periodic wrap faces included) that contains a *core* cell, one whose interior faces are
+    all fused (∇v = 0 in both directions).  A line of equal cells without a core (a level
+    curve of a flow that is uniform along it) is not a plug.  This is chaining: cells a, c with |u_a − u_c| > tol are
     one plug if a fused path joins them, which is what a polished ``tv2d`` region, or an
     unpolished one within its certified ε, looks like.  The components are found with
     :func:`scipy.sparse.csgraph.connected_components` on the graph of fused faces
@@ -171,12 +173,19 @@ def find_plugs_2d(
     a, b = _face_pairs(mask, periodic)
     flat = u.ravel()
     fused = np.abs(flat[a] - flat[b]) <= tol  # NaN compares False: never fused
+    # ∇v = 0 needs both directions: a *core* cell has all its interior faces fused, and a
+    # plug must contain one.  A line of equal cells with gradients across it (a level curve,
+    # e.g. every row of a flow that is uniform in x) has no core cell and is not a plug
+    faces_per_cell = np.bincount(a, minlength=n) + np.bincount(b, minlength=n)
+    fused_per_cell = np.bincount(a[fused], minlength=n) + np.bincount(b[fused], minlength=n)
+    core = (faces_per_cell > 0) & (fused_per_cell == faces_per_cell)
     graph = coo_matrix((np.ones(int(fused.sum())), (a[fused], b[fused])), shape=(n, n))
     _, comp = connected_components(graph, directed=False)
     comp_inside = comp[mask.ravel()]
     sizes = np.bincount(comp_inside, minlength=comp.max() + 1)
+    has_core = np.bincount(comp[core], minlength=comp.max() + 1) > 0
     out = np.full(n, -1, dtype=np.int32)
-    keep = sizes >= min_cells
+    keep = (sizes >= min_cells) & has_core
     if not keep.any():
         return out.reshape(ny, nx)
     # number kept components by their first cell in C order

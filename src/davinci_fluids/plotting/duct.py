@@ -55,36 +55,38 @@ def plot_velocity_maps(ds: xr.Dataset, path: str | Path, panels: int = 4) -> Non
 
 
 def plot_plug_growth_2d(ds: xr.Dataset, fits: list[dict], path: str | Path) -> None:
-    """Equivalent plug radius against time on log–log axes, with the fits and analytic laws."""
+    """Equivalent plug radius against time on log–log axes, with the fits and analytic laws.
+
+    Plugs with a growth fit (summary.json) are drawn in colour with their fit and, where it
+    exists, the analytic law; every other plug (wall fragments, short-lived plugs) in grey.
+    """
     fig, ax = plt.subplots(figsize=(6.5, 4.5), constrained_layout=True)
     t_all = ds.plug_time.values
     pid_all = ds.plug_plug_id.values
     r_all = ds.plug_equivalent_radius.values
-    drawn = False
-    for k, pid in enumerate(np.unique(pid_all)):
-        sel = (pid_all == pid) & (t_all > 0)
-        if sel.sum() < 2:
-            continue
+    fitted = {int(f["plug_id"]): f for f in fits}
+    others = (t_all > 0) & ~np.isin(pid_all, list(fitted))
+    if others.any():
+        ax.loglog(t_all[others], r_all[others], ".", ms=4, color="0.7", label="other plugs")
+    for k, (pid, fit) in enumerate(sorted(fitted.items())):
         color = f"C{k % 10}"
-        ax.loglog(t_all[sel], r_all[sel], "o", ms=4, color=color, label=f"plug {pid}")
-        drawn = True
-        for fit in fits:
-            if fit["plug_id"] != pid:
-                continue
-            t0, t1 = fit["fit_time_range"]
-            tt = np.geomspace(t0, t1, 50)
-            ax.loglog(tt, fit["fit_prefactor"] * tt ** fit["fit_exponent"], "-", color=color,
-                      label=f"fit {fit['fit_prefactor']:.3g} t^{fit['fit_exponent']:.3f}")  # fmt: skip
-            if fit["analytic_prefactor"] is not None:
-                ax.loglog(tt, fit["analytic_prefactor"] * tt ** fit["analytic_exponent"], "--",
-                          color="k", lw=1,
-                          label=f"analytic {fit['analytic_prefactor']:.3g} t^(1/3)")  # fmt: skip
-    if not drawn:
+        sel = (pid_all == pid) & (t_all > 0)
+        ax.loglog(t_all[sel], r_all[sel], "o", ms=4, color=color,
+                  label=f"plug {pid} ({fit['kind']})")  # fmt: skip
+        t0, t1 = fit["fit_time_range"]
+        tt = np.geomspace(t0, t1, 50)
+        ax.loglog(tt, fit["fit_prefactor"] * tt ** fit["fit_exponent"], "-", color=color,
+                  label=f"fit {fit['fit_prefactor']:.3g} t^{fit['fit_exponent']:.3f}")  # fmt: skip
+        if fit["analytic_prefactor"] is not None:
+            ax.loglog(tt, fit["analytic_prefactor"] * tt ** fit["analytic_exponent"], "--",
+                      color="k", lw=1,
+                      label=f"analytic {fit['analytic_prefactor']:.3g} t^(1/3)")  # fmt: skip
+    if not (others.any() or fitted):
         ax.text(0.5, 0.5, "no plugs", transform=ax.transAxes, ha="center")
     ax.set_xlabel("t [s]")
     ax.set_ylabel("equivalent radius sqrt(area/pi) [m]")
     ax.grid(True, which="both", alpha=0.3)
-    if drawn:
-        ax.legend(fontsize=8)
+    if others.any() or fitted:
+        ax.legend(fontsize=8, loc="best")
     fig.savefig(path, dpi=130)
     plt.close(fig)
