@@ -139,6 +139,65 @@ def test_fused_upwind_kernels_equal_their_twins(walls, periodic):
 
 
 @pytest.mark.parametrize("periodic", PERIODIC)
+@pytest.mark.parametrize("walls", [False, True])
+def test_fused_iso_kernels_equal_their_twins(walls, periodic):
+    """The one-pass iso iteration and its gap kernel against ``fista_step``/``gap_terms``,
+    with the rows cut into one chunk and into several (the threaded build's layout)."""
+    rng = np.random.default_rng(abs(hash((walls, periodic, "fused iso"))) % 2**32)
+    for trial in range(15):
+        s, prob = random_setup(rng, "iso", walls, periodic)
+        n0 = s.shape[0]
+        if trial % 2:  # random chunks, single rows included
+            cuts = rng.choice(np.arange(1, n0), size=min(n0 - 1, 3), replace=False)
+            chunks = np.unique(np.concatenate([[0, n0], cuts])).astype(np.int64)
+        else:
+            chunks = np.array([0, n0], dtype=np.int64)
+        q = feasible_dual(rng, s, prob)
+        q_old = feasible_dual(rng, s, prob)
+        # gap at a random primal (0 outside, as the solver keeps it)
+        u = rng.normal(size=s.shape) * s.inside
+        got = K.iso_gap(u, s.w, s.mass, s.radius, s.fx, s.fy, q, s.walls, s.cw, s.vw, s.span)
+        np.testing.assert_allclose(got, R.gap_terms(prob, u, q), rtol=1e-12, atol=1e-12)
+        # u(q)
+        z, z_old = R.apply_KT(prob, q), R.apply_KT(prob, q_old)
+        ua, ub = np.zeros(s.shape), np.zeros(s.shape)
+        K.iso_primal(q, s.w, s.mass, s.walls, s.span, ua)
+        K.iso_primal(q_old, s.w, s.mass, s.walls, s.span, ub)
+        np.testing.assert_allclose(ua, (prob.w - z / prob.mass) * prob.inside, atol=1e-12)
+        # one pass, then 5 iterations with restarts from (q, q_old) and momentum t = 1.7
+        tau = 1.0 / s.lipschitz
+        t0 = 1.7
+        f = 0.5 * (1.0 + np.sqrt(1.0 + 4.0 * t0 * t0))
+        beta0 = (t0 - 1.0) / f
+        kq, kqo, kua, kub = q.copy(), q_old.copy(), ua.copy(), ub.copy()
+        restart = K.iso_step(kua, kub, kq, kqo, s.w, s.mass, s.radius, s.fx, s.fy, s.walls, s.cw,
+                             s.vw, s.span, chunks, beta0, tau)  # fmt: skip
+        q1, z1, r1 = R.fista_step(prob, q, q_old, z, z_old, beta0, tau)
+        assert restart == pytest.approx(r1, rel=1e-10, abs=1e-12)
+        np.testing.assert_allclose(kqo, q1, atol=1e-12)
+        np.testing.assert_allclose(kub, (prob.w - z1 / prob.mass) * prob.inside, atol=1e-12)
+        np.testing.assert_array_equal(kq, q)  # q and u(q) are read only
+        np.testing.assert_array_equal(kua, ua)
+        kq, kqo, kua, kub = q.copy(), q_old.copy(), ua.copy(), ub.copy()
+        t, beta, kq, kqo, kua, kub = K.fista_iso(s.w, s.mass, s.radius, s.fx, s.fy, s.walls,
+                                                 s.cw, s.vw, s.span, chunks, kq, kqo, kua, kub,
+                                                 tau, t0, beta0, 5)  # fmt: skip
+        rq, rqo, rz, rzo, rt = q, q_old, z, z_old, t0
+        for _ in range(5):
+            t_new = 0.5 * (1.0 + np.sqrt(1.0 + 4.0 * rt * rt))
+            b = (rt - 1.0) / t_new
+            q_new, z_new, restart = R.fista_step(prob, rq, rqo, rz, rzo, b, tau)
+            rqo, rzo, rq, rz = rq, rz, q_new, z_new
+            rt = 1.0 if restart > 0 else t_new
+        assert t == pytest.approx(rt, rel=1e-14)
+        assert beta == pytest.approx((rt - 1.0) / (0.5 * (1.0 + np.sqrt(1.0 + 4.0 * rt * rt))))
+        np.testing.assert_allclose(kq, rq, atol=1e-11)
+        np.testing.assert_allclose(kqo, rqo, atol=1e-11)
+        np.testing.assert_allclose(kua, (prob.w - rz / prob.mass) * prob.inside, atol=1e-11)
+        np.testing.assert_allclose(kub, (prob.w - rzo / prob.mass) * prob.inside, atol=1e-11)
+
+
+@pytest.mark.parametrize("periodic", PERIODIC)
 def test_label_regions_equals_its_twin(periodic):
     rng = np.random.default_rng(abs(hash(periodic)) % 2**32)
     for _ in range(20):
@@ -150,6 +209,27 @@ def test_label_regions_equals_its_twin(periodic):
             ref, k_ref = R.label_regions(u, s.inside_bool, prob.fx, prob.fy, delta)
             assert k == k_ref
             np.testing.assert_array_equal(labels, ref)
+
+
+@pytest.mark.parametrize("walls", [False, True])
+def test_region_polish_equals_its_twin(walls):
+    rng = np.random.default_rng(7 + walls)
+    for _ in range(20):
+        s, prob = random_setup(rng, "upwind", walls, PERIODIC[rng.integers(4)])
+        u = np.round(rng.normal(size=s.shape), 1) * s.inside
+        if walls:  # some regions near a common wall velocity, to exercise the snap
+            s.vw[...] = np.round(rng.normal(size=s.shape), 0) * 0.1
+        for delta in (0.0, 0.1, 0.5, 3.0):
+            labels = np.empty(s.shape, dtype=np.int64)
+            k = K.label_regions(u, s.inside, s.fx, s.fy, delta, labels)
+            cand = np.full(s.shape, np.nan)
+            n_plugs, dq = K.region_polish(u, s.mass, s.inside, labels, k, s.walls, s.cw, s.vw,
+                                          delta, cand)  # fmt: skip
+            ref, n_ref, dq_ref = R.region_polish(u, s.mass, s.inside_bool, labels, k,
+                                                 s.cw if walls else None, s.vw, delta)  # fmt: skip
+            assert n_plugs == n_ref
+            np.testing.assert_allclose(cand, ref, rtol=1e-13, atol=1e-15)
+            assert dq == pytest.approx(dq_ref, rel=1e-12, abs=1e-15)
 
 
 def test_reference_solver_loop_matches_tv2d():

@@ -340,3 +340,31 @@ def label_regions(u, inside, fx, fy, delta):
     for i, j in zip(*np.nonzero(inside), strict=True):
         labels[i, j] = first.setdefault(comp[i, j], len(first))
     return labels, len(first)
+
+
+def region_polish(u, mass, inside, labels, k, cw, vw, delta):
+    """Twin of the kernel ``region_polish``: the plug-polish candidate of the regions
+    ``labels`` (``k`` of them, ``-1`` outside).  Each region of ≥ 2 cells is set to its
+    mass-weighted mean; with walls (``cw`` not ``None``) a region whose wall faces all move
+    at one velocity V, and whose mean is within δ of V, is set to V.  Returns ``(cand,
+    number of regions of ≥ 2 cells, ½‖cand − u‖²_M)``."""
+    m_in = mass[inside]
+    lab = labels[inside]
+    counts = np.bincount(lab, minlength=k)
+    multi = counts[lab] >= 2
+    value = np.bincount(lab, weights=m_in * u[inside], minlength=k) / np.bincount(
+        lab, m_in, minlength=k
+    )
+    if cw is not None:
+        on_wall = (cw.max(axis=0) > 0)[inside]
+        v_in = vw[inside]
+        v_lo = np.full(k, np.inf)
+        v_hi = np.full(k, -np.inf)
+        np.minimum.at(v_lo, lab[on_wall], v_in[on_wall])
+        np.maximum.at(v_hi, lab[on_wall], v_in[on_wall])
+        snap = (v_lo == v_hi) & (np.abs(value - v_lo) <= delta)
+        value = np.where(snap, v_lo, value)
+    cand = u.copy()
+    cand[inside] = np.where(multi, value[lab], u[inside])
+    d = (cand - u)[inside]
+    return cand, int(np.count_nonzero(counts >= 2)), 0.5 * float(np.sum(m_in * d * d))

@@ -6,6 +6,7 @@ import time
 from bisect import bisect_left
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
 
 from davinci_fluids.prox import _tv2d_kernel as K
@@ -168,6 +169,12 @@ class _Setup:
             threads = inside.sum() >= _PARALLEL_CELLS
         self.threads = bool(threads)
         self.k = K.PARALLEL if self.threads else K.SERIAL
+        # row chunks of the fused iso pass: one for the serial build, several (each thread
+        # takes whole chunks) for the threaded one
+        n_chunks = 1
+        if self.threads:
+            n_chunks = min(shape[0], 4 * numba.get_num_threads())
+        self.chunks = np.unique(np.linspace(0, shape[0], n_chunks + 1).astype(np.int64))
         # per row, the column range [lo, hi) holding its inside cells (the fused kernels
         # visit only these; a round duct fills π/4 of its bounding square)
         any_in = inside.any(axis=1)
@@ -183,6 +190,11 @@ class _Setup:
             local, tv, fid = self.k.upwind_gap(u, self.w, self.mass, self.radius, self.fx,
                                                self.fy, q, self.walls, self.cw, self.vw,
                                                self.span)  # fmt: skip
+            return local, tv + fid
+        if self.code == K.ISO:
+            local, tv, fid = self.k.iso_gap(u, self.w, self.mass, self.radius, self.fx, self.fy,
+                                            q, self.walls, self.cw, self.vw,
+                                            self.span)  # fmt: skip
             return local, tv + fid
         self.k.face_differences(u, self.fx, self.fy, self.ax, self.ay)
         local, tv, fid = self.k.gap_terms(self.code, self.ax, self.ay, u, self.w, self.mass,
@@ -435,6 +447,7 @@ def _iterate(s: _Setup, q: np.ndarray, tol: float, max_iter: int, check_every: i
     message = ""
     converged = False
     upwind = s.code == K.UPWIND
+    iso = s.code == K.ISO
     next_polish = 0
     if upwind:
         # state: q, q_old, u = u(q) and the extrapolated primal uy (fused kernels)
@@ -443,13 +456,19 @@ def _iterate(s: _Setup, q: np.ndarray, tol: float, max_iter: int, check_every: i
         s.k.upwind_update(q, s.w, s.mass, u, uy, 0.0, s.walls, s.span)
         q_old = q.copy()
         beta = 0.0
+    elif iso:
+        # state: q, q_old, u = u(q) and u_old = u(q_old) (fused single-pass kernel)
+        u = np.zeros(s.shape)  # cells outside the row spans are never written
+        s.k.iso_primal(q, s.w, s.mass, s.walls, s.span, u)
+        q_old, u_old = q.copy(), u.copy()
+        beta = 0.0
     else:
         z = np.empty(s.shape)
         s.k.adjoint(s.code, q, s.inside, s.fx, s.fy, s.walls, z)
         q_old, z_old = q.copy(), z.copy()
         u = np.empty(s.shape)
     while True:
-        if not upwind:
+        if not (upwind or iso):
             s.k.primal_from_dual(s.w, s.mass, s.inside, z, z, 0.0, u)
         local, primal = s.gap(u, q)
         rel = local / max(abs(primal), _TINY)
@@ -497,6 +516,11 @@ def _iterate(s: _Setup, q: np.ndarray, tol: float, max_iter: int, check_every: i
             t, beta, q, q_old = s.k.fista_upwind(s.w, s.mass, s.radius, s.fx, s.fy, s.walls,
                                                  s.cw, s.vw, s.span, q, q_old, u, uy, tau, t,
                                                  beta, n)  # fmt: skip
+        elif iso:
+            t, beta, q, q_old, u, u_old = s.k.fista_iso(s.w, s.mass, s.radius, s.fx, s.fy,
+                                                        s.walls, s.cw, s.vw, s.span, s.chunks,
+                                                        q, q_old, u, u_old, tau, t, beta,
+                                                        n)  # fmt: skip
         else:
             t, q, q_old, z, z_old = s.k.fista(s.code, s.w, s.mass, s.inside, s.fx, s.fy,
                                               s.radius, s.walls, s.cw, s.vw, q, q_old, z,
@@ -610,9 +634,9 @@ def _polish_candidates(s: _Setup, u: np.ndarray, q: np.ndarray, gap_abs: float,
     """
     inside = s.inside_bool
     m_in = s.mass[inside]
-    mu = m_in * u[inside]
     eps = np.sqrt(2.0 * max(gap_abs, 0.0) / m_in.min())
     labels = np.empty(s.shape, dtype=np.int64)
+    cand = np.empty(s.shape)
     best: _Polished | None = None
     k_prev = -1
     for delta in 2.0 * eps * 10.0 ** (-0.5 * np.arange(_LADDER)):
@@ -622,32 +646,15 @@ def _polish_candidates(s: _Setup, u: np.ndarray, q: np.ndarray, gap_abs: float,
         if k == k_prev:
             continue  # the partitions are nested in δ: same count, same partition
         k_prev = k
-        lab = labels[inside]
-        counts = np.bincount(lab, minlength=k)
-        multi = counts[lab] >= 2
-        if not multi.any():
+        n_plugs, dq = K.region_polish(u, s.mass, s.inside, labels, k, s.walls, s.cw, s.vw,
+                                      delta, cand)  # fmt: skip
+        if n_plugs == 0:
             break
-        value = np.bincount(lab, weights=mu, minlength=k) / np.bincount(lab, m_in, minlength=k)
-        if s.walls:
-            # a region held by frictional walls that all move at one velocity V, and within δ
-            # of it, is a stagnant zone: it sits at V exactly (kept only if the gap allows)
-            on_wall = (s.cw.max(axis=0) > 0)[inside]
-            v_in = s.vw[inside]
-            v_lo = np.full(k, np.inf)
-            v_hi = np.full(k, -np.inf)
-            np.minimum.at(v_lo, lab[on_wall], v_in[on_wall])
-            np.maximum.at(v_hi, lab[on_wall], v_in[on_wall])
-            snap = (v_lo == v_hi) & (np.abs(value - v_lo) <= delta)
-            value = np.where(snap, v_lo, value)
-        cand = u.copy()
-        cand[inside] = np.where(multi, value[lab], u[inside])
         local, primal = s.gap(cand, q)
-        d = (cand - u)[inside]
-        g_abs = local + 0.5 * float(np.sum(m_in * d * d))
+        g_abs = local + dq
         rel = g_abs / max(abs(primal), _TINY)
         if best is None or rel < best.rel:
-            n_plugs = int(np.count_nonzero(counts >= 2))
-            best = _Polished(cand, rel, g_abs, primal, labels.copy(), n_plugs, float(delta))
+            best = _Polished(cand.copy(), rel, g_abs, primal, labels.copy(), n_plugs, float(delta))
             if rel <= tol:
                 break
     return best
