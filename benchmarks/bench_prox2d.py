@@ -957,8 +957,9 @@ def main(argv: list[str] | None = None) -> int:
             "### Notes\n",
             "- ours: FISTA on the dual with O'Donoghue–Candès restart, step 1/‖K‖² (8 for iso, "
             "16 for upwind), certified gap checked every 10 iterations; a time is the whole "
-            "`tv2d` call (set-up and plug polish included). Up to 512² (262 144 cells) the "
-            "serial build runs (threads only from 300 000 cells).",
+            "`tv2d` call (set-up, multilevel start and plug polish included), serial build "
+            "(tv2d's default below 4·10⁶ cells: the threaded build lost at every size measured "
+            "on this 2-core machine, docs/tv2d.md).",
             "- skimage: Chambolle's 2004 projection iteration, fixed step τ = 1/4, O(1/k); it "
             "evaluates its energy every iteration; its default stop (`eps=2e-4` on the energy "
             "change relative to E₀, ≤ 200 iterations) ends at gaps of 1e-2.",
