@@ -2,10 +2,20 @@
 
 from __future__ import annotations
 
+import importlib
 import os
 import re
 import time
 from pathlib import Path
+
+
+def optional_import(module: str, attr: str | None = None):
+    """A peer's module (or one of its attributes), or None where it is not installed."""
+    try:
+        found = importlib.import_module(module)
+        return getattr(found, attr) if attr else found
+    except Exception:  # noqa: BLE001 - any failure to import means "peer not available"
+        return None
 
 
 def cpu_snapshot() -> tuple[float, float, float]:

@@ -48,7 +48,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from _common import cpu_snapshot, other_load, write_section
+from _common import cpu_snapshot, optional_import, other_load, write_section
 
 SECTION = "## 1D proximal operator (tv1d)"
 HERE = Path(__file__).resolve().parent
@@ -62,22 +62,10 @@ try:
 except Exception as exc:  # noqa: BLE001 - the harness runs without ours (development)
     tv1d = None
     _OURS_ERR = repr(exc)
-try:
-    import prox_tv as ptv  # type: ignore
-except Exception:  # noqa: BLE001
-    ptv = None
-try:
-    import TVDCondat2013 as tvdc  # type: ignore
-except Exception:  # noqa: BLE001
-    tvdc = None
-try:
-    from skimage.restoration import denoise_tv_chambolle  # type: ignore
-except Exception:  # noqa: BLE001
-    denoise_tv_chambolle = None
-try:
-    import pyproximal  # type: ignore
-except Exception:  # noqa: BLE001
-    pyproximal = None
+ptv = optional_import("prox_tv")
+tvdc = optional_import("TVDCondat2013")
+denoise_tv_chambolle = optional_import("skimage.restoration", "denoise_tv_chambolle")
+pyproximal = optional_import("pyproximal")
 
 
 # ---------------------------------------------------------------- data sets

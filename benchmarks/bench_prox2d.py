@@ -54,7 +54,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from _common import cpu_snapshot, other_load, write_section
+from _common import cpu_snapshot, optional_import, other_load, write_section
 
 SECTION = "## 2D proximal operator (tv2d)"
 HERE = Path(__file__).resolve().parent
@@ -68,14 +68,8 @@ try:
 except Exception as exc:  # noqa: BLE001 - report and stop in main()
     tv2d = None
     _OURS_ERR = repr(exc)
-try:
-    from skimage.restoration import denoise_tv_chambolle  # type: ignore
-except Exception:  # noqa: BLE001
-    denoise_tv_chambolle = None
-try:
-    import pyproximal  # type: ignore
-except Exception:  # noqa: BLE001
-    pyproximal = None
+denoise_tv_chambolle = optional_import("skimage.restoration", "denoise_tv_chambolle")
+pyproximal = optional_import("pyproximal")
 
 
 # ---------------------------------------------------------------- the shared objective
