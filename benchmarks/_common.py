@@ -5,6 +5,7 @@ from __future__ import annotations
 import importlib
 import os
 import re
+import sys
 import time
 from pathlib import Path
 
@@ -51,3 +52,15 @@ def write_section(section: str, text: str, path: Path) -> None:
     else:
         new = "# Benchmark results\n\n" + body
     path.write_text(new.rstrip() + "\n")
+
+
+def finish(text: str, *, section: str, path: Path, wall: float, others: float, write: bool,
+           log=print) -> None:  # fmt: skip
+    """The end of a benchmark run: wall time and load, a warning if loaded, the section."""
+    log(f"\nwall time {wall:.0f} s; other processes' load {others:.2f} cores")
+    if others > 0.2:
+        print("WARNING: other jobs were using the CPU during the run; timings are suspect",
+              file=sys.stderr)  # fmt: skip
+    if write:
+        write_section(section, text, path)
+        log(f"wrote section '{section}' of {path}")

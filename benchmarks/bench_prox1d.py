@@ -48,7 +48,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from _common import cpu_snapshot, optional_import, other_load, write_section
+from _common import cpu_snapshot, finish, optional_import, other_load
 
 SECTION = "## 1D proximal operator (tv1d)"
 HERE = Path(__file__).resolve().parent
@@ -652,15 +652,8 @@ def main(argv: list[str] | None = None) -> int:
     print("\n".join(kk))
     print()
     print("\n".join(glines))
-    print(f"\nwall time {wall:.0f} s; other processes' load {others:.2f} cores")
-    if others > 0.2:
-        print(
-            "WARNING: other jobs were using the CPU during the run; timings are suspect",
-            file=sys.stderr,
-        )
-    if not (args.quick or args.no_write):
-        write_section(SECTION, text, args.results)
-        print(f"wrote section '{SECTION}' of {args.results}")
+    finish(text, section=SECTION, path=args.results, wall=wall, others=others,
+           write=not (args.quick or args.no_write))  # fmt: skip
     return 0
 
 

@@ -27,6 +27,8 @@ from scipy import ndimage
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
+from davinci_fluids.prox._tv2d_reference import wall_faces
+
 __all__ = [
     "PlugTracker2D",
     "add_area_rates_2d",
@@ -301,17 +303,9 @@ def wall_cells_of(mask: np.ndarray, periodic: Periodic = (False, False)) -> np.n
 
     The same wall faces as :meth:`davinci_fluids.geometry.duct.Duct.wall_faces`.
     """
-    mask = np.asarray(mask, dtype=bool)
     px, py = periodic
-    out = np.zeros_like(mask)
-    for axis, per in ((1, px), (0, py)):
-        pad = [(0, 0), (0, 0)]
-        pad[axis] = (1, 1)
-        padded = np.pad(mask, pad, mode="wrap") if per else np.pad(mask, pad)
-        lo = np.take(padded, np.arange(0, mask.shape[axis]), axis=axis)
-        hi = np.take(padded, np.arange(2, mask.shape[axis] + 2), axis=axis)
-        out |= ~lo | ~hi
-    return out & mask
+    # tv2d's own wall faces (its axes are (y, x)), so analysis and solver agree by construction
+    return wall_faces(np.asarray(mask, dtype=bool), (py, px)).any(axis=0)
 
 
 def _unwrapped(index: np.ndarray, n: int, periodic: bool) -> np.ndarray:

@@ -194,12 +194,16 @@ def add_psi_speeds(
     _boundary_speeds(times, per_time, runs_at, psi, dx, n, periodic=False, tracked=False)
 
 
-def records_to_variables(rows: list[dict[str, float]]) -> dict[str, xr.DataArray]:
-    """The plug table as Dataset variables on dimension ``plug_record``."""
+def records_to_variables(
+    rows: list[dict[str, float]],
+    columns: dict[str, str] = PLUG_COLUMNS,
+    integer_columns: tuple[str, ...] = ("plug_id", "cells", "at_wall"),
+) -> dict[str, xr.DataArray]:
+    """The plug table as Dataset variables ``plug_<column>`` on dimension ``plug_record``."""
     out = {}
-    for col, units in PLUG_COLUMNS.items():
+    for col, units in columns.items():
         values = np.array([r.get(col, np.nan) for r in rows], dtype=float)
-        if col in ("plug_id", "cells", "at_wall"):
+        if col in integer_columns:
             values = values.astype(np.int64)
         out[f"plug_{col}"] = xr.DataArray(values, dims=("plug_record",), attrs={"units": units})
     return out

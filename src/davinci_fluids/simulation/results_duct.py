@@ -33,6 +33,7 @@ from davinci_fluids.analysis.plugs2d import (
     plug_tolerance_2d,
     psi_2d,
 )
+from davinci_fluids.simulation.results import records_to_variables
 
 #: plugs.csv columns of a duct run, with units (per unit length of duct)
 PLUG_COLUMNS_2D = {
@@ -100,17 +101,6 @@ def duct_plug_records(sim, times, velocity, flux, step_dt, impulse, unpolished_g
     return id_maps, psi, rows, tracker.events
 
 
-def records_to_variables_2d(rows: list[dict[str, float]]) -> dict[str, xr.DataArray]:
-    """The 2D plug table as Dataset variables on dimension ``plug_record``."""
-    out = {}
-    for col, units in PLUG_COLUMNS_2D.items():
-        values = np.array([r.get(col, np.nan) for r in rows], dtype=float)
-        if col in _INTEGER_COLUMNS:
-            values = values.astype(np.int64)
-        out[f"plug_{col}"] = xr.DataArray(values, dims=("plug_record",), attrs={"units": units})
-    return out
-
-
 def build_duct_dataset(sim, state) -> xr.Dataset:
     """Dataset of a duct run (see module docstring)."""
     solver = sim.solver
@@ -163,7 +153,7 @@ def build_duct_dataset(sim, state) -> xr.Dataset:
     for name, (long_name, units) in BUDGET_VARIABLES_2D.items():
         values = np.array([b[name] for b in snaps.budget])
         ds[name] = ("time", values, {"units": units, "long_name": long_name})
-    ds = ds.assign(records_to_variables_2d(rows))
+    ds = ds.assign(records_to_variables(rows, PLUG_COLUMNS_2D, _INTEGER_COLUMNS))
     ds.attrs.update(
         {
             "method": "duct",

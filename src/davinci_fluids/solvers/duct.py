@@ -36,6 +36,7 @@ from davinci_fluids.errors import ConfigError, SimulationError
 from davinci_fluids.geometry.duct import Duct
 from davinci_fluids.model.material import DaVinciMaterial, Forcing
 from davinci_fluids.model.profiles import Profile, ProfileSpec, as_profile
+from davinci_fluids.prox._tv2d_reference import Problem, gap_terms, wall_faces
 from davinci_fluids.prox.tv2d import tv2d
 
 #: smallest relative gap accepted: below ~1e-13 the gap of a double-precision pair is
@@ -74,7 +75,7 @@ class DuctStepResult:
     polished: bool
 
 
-def upwind_adjoint(q: np.ndarray, periodic: tuple[bool, bool] = (False, False)) -> np.ndarray:
+def upwind_adjoint(q: np.ndarray) -> np.ndarray:
     """Kᵀq of the upwind TV's dual field: the net outflow of friction impulse of each cell.
 
     ``q[0..3]`` are the non-negative duals of (u_c − u_E), (u_c − u_W), (u_c − u_N),
@@ -82,7 +83,6 @@ def upwind_adjoint(q: np.ndarray, periodic: tuple[bool, bool] = (False, False)) 
     not interior are 0, so wrapping with ``np.roll`` brings in zeros unless the axis is
     periodic.  ``(Kᵀq)_c = Σ_d q_{c,d} − Σ_d q_{d,c}``.
     """
-    del periodic  # np.roll wraps; non-interior entries are zero (see above)
     out = q[0] + q[1] + q[2] + q[3]
     out -= np.roll(q[0], 1, axis=0)  # the west neighbour's E entry points at c
     out -= np.roll(q[1], -1, axis=0)
@@ -165,22 +165,15 @@ class DuctSolver:
         # digitise (Duct.wall_length_factor), else a round duct's wall is 27 % too strong
         factor = duct.wall_length_factor()
         self.wall_capacity = np.where(inside, wall.friction * p * h * factor, 0.0)
-        self.wall_cells = self._wall_cells()
+        #: (4, ny, nx) the E, W, N, S wall faces of each cell, as tv2d sees them (a neighbour
+        #: outside the section or beyond a non-periodic array edge)
+        self.wall_face_mask = wall_faces(inside, self.periodic)
+        #: inside cells with at least one wall face
+        self.wall_cells = self.wall_face_mask.any(axis=0)
+        #: cell masses with 1 outside the section, where tv2d needs a positive placeholder
+        self._mass_or_one = np.where(inside, self.mass, 1.0)
         self._dual: np.ndarray | None = None
         self._dual_dt = 0.0
-
-    # --- geometry helpers ------------------------------------------------------------------
-    def _wall_cells(self) -> np.ndarray:
-        """Inside cells with at least one wall face (box edges count unless periodic)."""
-        m = self.mask
-        px, py = self.duct.periodic
-        pad = np.pad(m, 1, constant_values=False)
-        if px:
-            pad[1:-1, 0], pad[1:-1, -1] = m[:, -1], m[:, 0]
-        if py:
-            pad[0, 1:-1], pad[-1, 1:-1] = m[-1, :], m[0, :]
-        nb = pad[:-2, 1:-1] & pad[2:, 1:-1] & pad[1:-1, :-2] & pad[1:-1, 2:]
-        return m & ~nb
 
     @property
     def periodic(self) -> tuple[bool, bool]:
@@ -236,7 +229,7 @@ class DuctSolver:
         t_new = t + dt
         inside = self.mask
         impulse = self.forcing_impulse(t_new, dt)
-        w = np.where(inside, velocity + impulse / np.where(inside, self.mass, 1.0), 0.0)
+        w = np.where(inside, velocity + impulse / self._mass_or_one, 0.0)
         v_wall = self.wall_velocity(t_new)
         dual0 = None
         if self._dual is not None:
@@ -245,14 +238,14 @@ class DuctSolver:
         u, info = tv2d(
             w,
             dt * self.capacity,
-            mass=np.where(inside, self.mass, 1.0),
+            mass=self._mass_or_one,
             mask=inside,
             wall_weight=dt * self.wall_capacity if walls else None,
             wall_value=v_wall if walls else None,
             tol=self.tolerance,
             max_iter=self.max_iter,
             dual0=dual0,
-            **self._periodic_kw(),
+            periodic=self.periodic,
         )
         if not info.converged:
             raise SimulationError(
@@ -264,17 +257,21 @@ class DuctSolver:
         self._dual, self._dual_dt = q, dt
         u = np.where(inside, u, 0.0)
         gap, gap_abs = float(info.gap), float(info.gap_abs)
+        z_tv = upwind_adjoint(q[:4])  # net Coulomb outflow of each cell
         q_wall = None
         if walls:
-            q_wall, u, changed = self._balance_stagnant_zones(u, w, q, info.plug_labels)
+            cap = self.wall_face_mask * (dt * self.wall_capacity)[None]
+            q_wall, u, changed = self._balance_stagnant_zones(
+                u, w, z_tv, q[4:8], cap, info.plug_labels
+            )
             if changed:
-                gap, gap_abs = self._certified_gap(u, w, dt, v_wall, q[:4], q_wall)
+                gap, gap_abs = self._certified_gap(u, w, dt, v_wall, q[:4], z_tv, q_wall, cap)
                 if gap > self.tolerance:  # cannot happen within the polish's margin; be safe
                     raise SimulationError(
                         f"run.tolerance: the step from t = {t:.6g} lost its certificate "
                         f"(gap {gap:.2e}) when a stagnant zone was released"
                     )
-        flux, wall_impulse, wall_work, dissipation = self._impulses(u, q, q_wall, v_wall)
+        flux, wall_impulse, wall_work, dissipation = self._impulses(u, q, z_tv, q_wall, v_wall)
         return DuctStepResult(
             velocity=u,
             flux=flux,
@@ -298,12 +295,11 @@ class DuctSolver:
             numerical=float(0.5 * np.sum(self.mass * (result.velocity - before) ** 2)),
         )  # fmt: skip
 
-    def _periodic_kw(self) -> dict[str, Any]:
-        if any(self.duct.periodic):
-            return {"periodic": self.periodic}
-        return {}
+    def _primal_of_dual(self, w, z_tv, q_wall) -> np.ndarray:
+        """u(q) = w − M⁻¹Kᵀq, the primal the dual determines (0 outside the section)."""
+        return np.where(self.mask, w - (z_tv + q_wall.sum(axis=0)) / self._mass_or_one, 0.0)
 
-    def _balance_stagnant_zones(self, u, w, q, labels):
+    def _balance_stagnant_zones(self, u, w, z_tv, q_wall, cap, labels):
         """Wall duals (and field) that balance every region's momentum exactly.
 
         The polish replaces a region by its mass-weighted mean, which keeps the region's
@@ -320,14 +316,12 @@ class DuctSolver:
         Returns ``(q_wall, u, changed)``; ``changed`` means a region was released and the gap
         must be certified again.
         """
-        q_wall = np.array(q[4:8])
+        q_wall = np.array(q_wall)
         if labels is None:
             return q_wall, u, False
         inside = self.mask
-        z = upwind_adjoint(q[:4]) + q_wall.sum(axis=0)
-        u_of_q = np.where(inside, w - z / np.where(inside, self.mass, 1.0), 0.0)
+        u_of_q = self._primal_of_dual(w, z_tv, q_wall)
         residual = np.where(inside, self.mass * (u - u_of_q), 0.0)
-        cap = self._wall_face_capacity()
         lab = np.where(inside, labels, -1)
         ids = np.unique(lab[(lab >= 0) & (cap.sum(axis=0) > 0)])
         if ids.size == 0:
@@ -359,45 +353,22 @@ class DuctSolver:
         freed = np.isin(lab, release)
         return q_wall, np.where(freed, value[np.maximum(lab, 0)], u), True
 
-    def _certified_gap(self, u, w, dt, v_wall, q_tv, q_wall) -> tuple[float, float]:
+    def _certified_gap(self, u, w, dt, v_wall, q_tv, z_tv, q_wall, cap) -> tuple[float, float]:
         """(relative, absolute) duality gap of (u, q), evaluated by the readable twin."""
-        from davinci_fluids.prox._tv2d_reference import Problem, gap_terms
-
         inside = self.mask
         prob = Problem(
-            w, dt * self.capacity, np.where(inside, self.mass, 1.0), inside, "upwind",
-            self._wall_face_capacity(), np.full(inside.shape, v_wall), **self._periodic_kw(),
+            w, dt * self.capacity, self._mass_or_one, inside, "upwind", cap,
+            np.full(inside.shape, v_wall), periodic=self.periodic,
         )  # fmt: skip
         local, tv, fid = gap_terms(prob, u, np.concatenate([q_tv, q_wall]))
-        z = upwind_adjoint(q_tv) + q_wall.sum(axis=0)
-        u_of_q = np.where(inside, w - z / np.where(inside, self.mass, 1.0), 0.0)
+        u_of_q = self._primal_of_dual(w, z_tv, q_wall)
         gap_abs = local + 0.5 * float(np.sum(self.mass * (u - u_of_q) ** 2))
         return gap_abs / max(abs(tv + fid), 1e-300), gap_abs
 
-    def _wall_face_capacity(self) -> np.ndarray:
-        """(4, n0, n1) capacities of the E, W, N, S wall faces of each cell at the last Δt.
-
-        A face is a wall face when its neighbour is outside the section or beyond the array
-        edge of a non-periodic axis (tv2d's convention; E/W along axis 0, N/S along axis 1).
-        """
-        m = self.mask
-        per0, per1 = self.periodic
-        out = np.zeros((4, *m.shape), dtype=bool)
-        for k, (shift, axis, periodic) in enumerate(
-            ((-1, 0, per0), (1, 0, per0), (-1, 1, per1), (1, 1, per1))
-        ):
-            neighbour = np.roll(m, shift, axis=axis)
-            if not periodic:  # the rolled-in row/column is beyond the edge: outside
-                edge = [slice(None), slice(None)]
-                edge[axis] = -1 if shift == -1 else 0
-                neighbour[tuple(edge)] = False
-            out[k] = m & ~neighbour
-        return out * (self._dual_dt * self.wall_capacity)[None]
-
-    def _impulses(self, u, q, q_wall, v_wall):
+    def _impulses(self, u, q, z_tv, q_wall, v_wall):
         """Per-cell friction impulse, wall impulse and work, Coulomb dissipation (from q)."""
         inside = self.mask
-        z = upwind_adjoint(q[:4])
+        z = z_tv
         wall_impulse = wall_work = 0.0
         # Coulomb dissipation is the dual pairing <K u − b, q>: per upwind group
         # Σ_d q_{c,d}(u_c − u_d) ≥ 0, and q_f (u − V) on wall faces
