@@ -8,7 +8,8 @@ Problem solved by every side-by-side row (unit masses, free = Neumann walls)::
 
 i.e. the forward-difference isotropic TV.  Everything runs in ONE process, on the same arrays:
 
-* ours      ``tv2d(f, lam, scheme="iso")`` (free walls, mass 1): the same problem as the peers;
+* ours      ``tv2d(f, lam, scheme="iso")`` (free walls, mass 1): the same problem as the peers
+            (FISTA, plug polish and, below 1e-6, the local Newton refinement);
             ``tv2d(f, lam)`` (default ``scheme="upwind"``): time to the same gap on its own
             (upwind-TV) problem.  Both stop on their certified relative duality gap.
 * skimage   ``denoise_tv_chambolle(f, weight=lam, eps=0, max_num_iter=K)``: Chambolle's 2004
@@ -232,6 +233,7 @@ class Run:
     u: np.ndarray | None = field(default=None, repr=False)
     dual: np.ndarray | None = field(default=None, repr=False)
     times: list[float] = field(default_factory=list)
+    newton: int = 0  # ours: Newton steps of the local refinement (iso)
 
 
 def run_ours(f, lam, *, scheme, tol, max_iter, dual0=None, polish=True, **kw) -> Run:
@@ -241,7 +243,8 @@ def run_ours(f, lam, *, scheme, tol, max_iter, dual0=None, polish=True, **kw) ->
         )
     )
     note = "" if info.converged else info.message.split(";")[0]
-    return Run(t, info.iterations, info.gap, info.converged, note, u, info.dual, [t])
+    return Run(t, info.iterations, info.gap, info.converged, note, u, info.dual, [t],
+               info.newton_steps)  # fmt: skip
 
 
 def seconds_per_iter(f, lam, scheme: str, its: int = 300) -> float:
@@ -607,11 +610,12 @@ def case_rows(c: CaseResult, target: float) -> tuple[list[str], dict]:
     up = c.ours[("upwind", target)]
 
     def ours_cell(r: Run) -> str:
+        its = f"{r.iters} + {r.newton} Newton" if r.newton else f"{r.iters}"
         if r.ok:
-            return f"{fmt_t(r.t)} | {r.iters} | {fmt_e(r.gap)}"
+            return f"{fmt_t(r.t)} | {its} | {fmt_e(r.gap)}"
         if r.u is None:
             return f"— | — | {r.note}"
-        return f"not reached in {fmt_t(r.t)} | {r.iters} | {fmt_e(r.gap)} ({r.note})"
+        return f"not reached in {fmt_t(r.t)} | {its} | {fmt_e(r.gap)} ({r.note})"
 
     vs = c.ours_vs_best.get(target)
     rows.append(
@@ -810,7 +814,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--peer-cap",
         type=float,
-        default=45.0,
+        default=120.0,
         help="time cap of each peer's sweep per case at 256² (s; ∝ n), %(default)s",
     )
     ap.add_argument(
@@ -951,7 +955,9 @@ def main(argv: list[str] | None = None) -> int:
             "### Notes\n",
             "- ours: FISTA on the dual with O'Donoghue–Candès restart, step 1/‖K‖² (8 for iso, "
             "16 for upwind), certified gap checked every 10 iterations; a time is the whole "
-            "`tv2d` call (set-up, multilevel start and plug polish included), serial build "
+            "`tv2d` call (set-up, multilevel start, plug polish and, for iso at tolerances "
+            "below 1e-6, the local Newton refinement of the plugs and their edges included; "
+            "'+ N Newton' counts its steps, each one sparse LU on the block), serial build "
             "(tv2d's default below 4·10⁶ cells: the threaded build lost at every size measured "
             "on this 2-core machine, docs/tv2d.md).",
             "- skimage: Chambolle's 2004 projection iteration, fixed step τ = 1/4, O(1/k); it "

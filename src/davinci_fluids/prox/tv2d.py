@@ -10,6 +10,7 @@ import numba
 import numpy as np
 
 from davinci_fluids.prox import _tv2d_kernel as K
+from davinci_fluids.prox import _tv2d_newton as N
 from davinci_fluids.prox._tv2d_reference import (
     NORM2,
     Problem,
@@ -34,6 +35,15 @@ _PARALLEL_CELLS = 4_000_000
 _POLISH_REACH = 1e3
 _POLISH_EVERY = 0.2
 _LADDER = 14
+# Newton refinement (iso): tried once the gap of u(q) is within _NEWTON_REACH of tol and below
+# _NEWTON_START (for looser tolerances the first-order iteration with polish is the cheaper
+# one, docs/tv2d.md), and again after every further _NEWTON_EVERY of the iterations (at least
+# _NEWTON_MIN_GAP iterations later)
+_NEWTON_REACH = 1e2
+_NEWTON_START = 1e-6
+_NEWTON_EVERY = 0.25
+_NEWTON_MIN_GAP = 200
+_NEWTON_LADDER = 20
 _EMPTY3 = np.zeros((4, 1, 1))
 _EMPTY2 = np.zeros((1, 1))
 
@@ -76,6 +86,10 @@ class TV2DInfo:
     coarse_work : int
         Iterations spent on the coarse levels, in fine-grid equivalents (each weighted by its
         level's cell count over the fine one); not included in ``iterations``.
+    newton_steps : int
+        Newton steps of the local refinement (iso only; 0: not used), over all attempts.
+    newton_cells : int
+        Size of the last refinement block (its cells, without the ring).
     """
 
     gap: float
@@ -92,6 +106,8 @@ class TV2DInfo:
     seconds: float = 0.0
     levels: int = 0
     coarse_work: int = 0
+    newton_steps: int = 0
+    newton_cells: int = 0
 
 
 def _field(name, value, shape, *, positive=False, signed=False):
@@ -247,6 +263,7 @@ def tv2d(
     multilevel: bool = True,
     coarse_tol: float = 1e-4,
     threads: bool | None = None,
+    newton: bool | None = None,
 ) -> tuple[np.ndarray, TV2DInfo]:
     r"""Weighted 2D ROF / TV proximal step on a cell grid, stopped on a certified duality gap.
 
@@ -320,6 +337,11 @@ def tv2d(
     threads : bool, optional
         Use the multi-threaded kernel build.  Default: only from 4·10⁶ inside cells (on the
         shared 2-core machine the threaded build lost at every size measured).
+    newton : bool, optional
+        Local primal–dual Newton refinement of the plugs and their edges
+        (:mod:`davinci_fluids.prox._tv2d_newton`), tried for tolerances below 1e-6 once the
+        iteration is within 100·tol; the result is certified by the same gap.  Default: on for
+        ``scheme="iso"``, the only scheme it supports.
 
     Returns
     -------
@@ -390,6 +412,10 @@ def tv2d(
         raise ValueError(f"tol must be finite and > 0, got {tol!r}")
     if int(max_iter) < 1 or int(check_every) < 1:
         raise ValueError("max_iter and check_every must be >= 1")
+    if newton is None:
+        newton = scheme == "iso"
+    elif newton and scheme != "iso":
+        raise ValueError(f"newton refinement is implemented for scheme='iso' only, not {scheme!r}")
     s = _Setup(w, lam, mass, mask, wall_weight, wall_value, scheme, periodic, threads)
     levels = coarse_work = 0
     if dual0 is not None:
@@ -398,11 +424,12 @@ def tv2d(
         q, levels, coarse_work = _multilevel_start(s, max(tol, coarse_tol), int(check_every))
     else:
         q = np.zeros((s.ndual, *s.shape))
-    run = _iterate(s, q, tol, int(max_iter), int(check_every), polish)
+    run = _iterate(s, q, tol, int(max_iter), int(check_every), polish, newton=bool(newton))
     info = TV2DInfo(
         gap=run.rel, gap_abs=run.local, primal=run.primal, iterations=run.it,
         converged=run.converged, message=run.message, dual=run.q, scheme=scheme,
-        levels=levels, coarse_work=coarse_work,
+        levels=levels, coarse_work=coarse_work, newton_steps=run.newton_steps,
+        newton_cells=run.newton_cells,
     )  # fmt: skip
     u = run.u
     if run.polished is not None:
@@ -426,10 +453,13 @@ class _Run:
     converged: bool
     message: str
     polished: _Polished | None = None
+    newton_steps: int = 0
+    newton_cells: int = 0
 
 
 def _iterate(s: _Setup, q: np.ndarray, tol: float, max_iter: int, check_every: int,
-             polish: bool = False, trace: list | None = None) -> _Run:  # fmt: skip
+             polish: bool = False, trace: list | None = None,
+             newton: bool = False) -> _Run:  # fmt: skip
     """FISTA with restart on the dual from the feasible ``q``, stopped on the certified gap.
 
     With ``polish``, plug polishes of ``u(q)`` are tried along the way (at iterations growing
@@ -449,6 +479,9 @@ def _iterate(s: _Setup, q: np.ndarray, tol: float, max_iter: int, check_every: i
     upwind = s.code == K.UPWIND
     iso = s.code == K.ISO
     next_polish = 0
+    next_newton = 0
+    newton = newton and iso
+    newton_steps = newton_cells = 0
     if upwind:
         # state: q, q_old, u = u(q) and the extrapolated primal uy (fused kernels)
         u = np.zeros(s.shape)
@@ -490,7 +523,34 @@ def _iterate(s: _Setup, q: np.ndarray, tol: float, max_iter: int, check_every: i
                     f"converged: relative gap {rel:.3e} of u(q) after {it} iterations, "
                     f"certified to {p.rel:.3e} <= tol {tol:.1e} by the plug polish"
                 )
-                return _Run(u, q, it, rel, local, primal, converged, message, p)
+                return _Run(u, q, it, rel, local, primal, converged, message, p, newton_steps,
+                            newton_cells)  # fmt: skip
+        if newton and it >= next_newton and rel <= min(_NEWTON_REACH * tol, _NEWTON_START):
+            next_newton = it + max(int(_NEWTON_EVERY * it), _NEWTON_MIN_GAP)
+            r = _newton_refine(s, u, q, tol, polish)
+            if r is None:
+                newton = False  # no block, or one too large to pay off: it will not change
+            else:
+                newton_steps += r.steps
+                newton_cells = r.cells
+                if r.polished.rel <= tol:
+                    message = (
+                        f"converged: relative gap {rel:.3e} of u(q) after {it} iterations, "
+                        f"certified to {r.polished.rel:.3e} <= tol {tol:.1e} by the Newton "
+                        f"refinement ({r.cells} cells, {r.steps} steps)"
+                    )
+                    return _Run(u, r.q, it, rel, local, primal, True, message, r.polished,
+                                newton_steps, newton_cells)  # fmt: skip
+                if r.dual <= primal - local:
+                    newton = False  # no better dual either: leave it to the iteration
+                else:
+                    # a better dual: the iteration goes on from it, momentum restarted (the
+                    # next attempt then usually certifies, docs/tv2d.md)
+                    q = r.q
+                    s.k.iso_primal(q, s.w, s.mass, s.walls, s.span, u)
+                    q_old, u_old = q.copy(), u.copy()
+                    t, beta = 1.0, 0.0
+                    continue
         if it >= max_iter:
             message = (
                 f"not converged: max_iter={max_iter} reached with relative gap {rel:.3e} "
@@ -526,7 +586,8 @@ def _iterate(s: _Setup, q: np.ndarray, tol: float, max_iter: int, check_every: i
                                               s.radius, s.walls, s.cw, s.vw, q, q_old, z,
                                               z_old, u, s.ax, s.ay, tau, t, n)  # fmt: skip
         it += n
-    return _Run(u, q, it, rel, local, primal, converged, message)
+    return _Run(u, q, it, rel, local, primal, converged, message, None, newton_steps,
+                newton_cells)  # fmt: skip
 
 
 # --------------------------------------------------------------------------- multilevel start
@@ -615,21 +676,23 @@ class _Polished:
     rel: float
     gap_abs: float
     primal: float
-    labels: np.ndarray
+    labels: np.ndarray | None
     n_plugs: int
     delta: float
 
 
 def _polish_candidates(s: _Setup, u: np.ndarray, q: np.ndarray, gap_abs: float,
-                       tol: float = 0.0) -> _Polished | None:  # fmt: skip
+                       tol: float = 0.0, u_of_q: np.ndarray | None = None,
+                       ladder: int = _LADDER) -> _Polished | None:  # fmt: skip
     """The best plug polish of ``u`` over a ladder of merge thresholds δ (lowest gap).
 
     Interior faces with ``|Δu| ≤ δ`` join cells into regions; each region of ≥ 2 cells is
     replaced by its mass-weighted mean (for ``u = u(q)`` that is the region's momentum balance
     with the boundary fluxes of ``q``).  The gap of each candidate is re-evaluated with the
-    same dual, ``½‖Δu‖²_M`` included, so it is certified.  δ runs down from ``2ε``,
-    ``ε = √(2 gap_abs / m_min)`` (every cell is within ε of u*), by factors of √10 over
-    ``_LADDER`` values (the gap is not monotone in δ: true small steps of u* merge at large
+    same dual, ``½‖cand − u(q)‖²_M`` included, so it is certified (``u_of_q``: the dual's
+    primal when ``u`` is not ``u(q)`` itself, as after the Newton refinement).  δ runs down
+    from ``2ε``, ``ε = √(2 gap_abs / m_min)`` (every cell is within ε of u*), by factors of √10
+    over ``ladder`` values (the gap is not monotone in δ: true small steps of u* merge at large
     δ), stopping early once a candidate reaches ``tol``.
     """
     inside = s.inside_bool
@@ -639,7 +702,7 @@ def _polish_candidates(s: _Setup, u: np.ndarray, q: np.ndarray, gap_abs: float,
     cand = np.empty(s.shape)
     best: _Polished | None = None
     k_prev = -1
-    for delta in 2.0 * eps * 10.0 ** (-0.5 * np.arange(_LADDER)):
+    for delta in 2.0 * eps * 10.0 ** (-0.5 * np.arange(ladder)):
         if delta == 0.0:
             break
         k = K.label_regions(u, s.inside, s.fx, s.fy, delta, labels)
@@ -650,6 +713,8 @@ def _polish_candidates(s: _Setup, u: np.ndarray, q: np.ndarray, gap_abs: float,
                                       delta, cand)  # fmt: skip
         if n_plugs == 0:
             break
+        if u_of_q is not None:
+            dq = 0.5 * float(np.sum(s.mass * (cand - u_of_q) ** 2))
         local, primal = s.gap(cand, q)
         g_abs = local + dq
         rel = g_abs / max(abs(primal), _TINY)
@@ -660,12 +725,82 @@ def _polish_candidates(s: _Setup, u: np.ndarray, q: np.ndarray, gap_abs: float,
     return best
 
 
+@dataclass
+class _Refined:
+    q: np.ndarray
+    dual: float
+    polished: _Polished
+    steps: int
+    cells: int
+
+
+def _newton_refine(s: _Setup, u: np.ndarray, q: np.ndarray, tol: float,
+                   polish: bool = True) -> _Refined | None:  # fmt: skip
+    """Local Newton refinement of the iso pair ``(u(q), q)`` (see :mod:`._tv2d_newton`).
+
+    The block (plugs and their edges) is solved by primal–dual Newton with ``u`` outside it
+    held at ``u(q)``; the dual entries of the groups it involves are put back into the global
+    dual, and the whole pair is certified with the same gap as the iteration, then
+    plug-polished (certified against ``u(q_new)``).
+    With ``polish=False`` the refined pair is returned as it is.  Returns ``None`` when there
+    is no block or it is too large to pay off.
+    """
+    inside = s.inside_bool
+    w_in = s.w[inside]
+    data_range = float(w_in.max() - w_in.min())
+    if data_range <= 0.0:
+        return None
+    # cells with a frictional wall face stay out of the block: the sub-problem has no wall
+    # terms, so the block must not move their u
+    eligible = inside if not s.walls else inside & ~np.any(s.cw > 0, axis=0)
+    block = N.select_block(u, eligible, s.fx, s.fy, N.BLOCK_THRESHOLD * data_range)
+    if block is None or block.groups.size > N.MAX_BLOCK_FRACTION * inside.sum():
+        return None
+    groups, cells = block.groups, block.cells
+    u_flat = u.reshape(-1)
+    cx, cy = block.offsets(u_flat)
+    levels = N.smoothing_levels(data_range, tol)
+    qx = q[0].reshape(-1)[groups] * block.has_x
+    qy = q[1].reshape(-1)[groups] * block.has_y
+    w_c, mass_c, lam_g = (a.reshape(-1)[i] for a, i in
+                          ((s.w, cells), (s.mass, cells), (s.radius, groups)))  # fmt: skip
+    u_new, qx, qy, steps = N.newton_solve(block, w_c, mass_c, lam_g, u_flat[cells], qx, qy,
+                                          cx, cy, levels)  # fmt: skip
+    q_new = q.copy()
+    q_new[0].reshape(-1)[groups] = qx * block.has_x
+    q_new[1].reshape(-1)[groups] = qy * block.has_y
+    u_of_q = np.zeros(s.shape)
+    s.k.iso_primal(q_new, s.w, s.mass, s.walls, s.span, u_of_q)
+    # outside the block the primal stays at the u(q) the block was solved against: the change
+    # of the boundary fluxes then enters the certificate only through ½‖cand − u(q_new)‖²
+    cand = u.copy()
+    cand.reshape(-1)[cells] = u_new
+    local, primal = s.gap(cand, q_new)
+    gap_abs = local + 0.5 * float(np.sum(s.mass * (cand - u_of_q) ** 2))
+    local_q, primal_q = s.gap(u_of_q, q_new)
+    # δ = 0: the refined primal itself, unpolished (its plugs are uniform only to about ε)
+    best = _Polished(cand, gap_abs / max(abs(primal), _TINY), gap_abs, primal, None, 0, 0.0)
+    p = None
+    if polish:
+        p = _polish_candidates(s, cand, q_new, gap_abs, tol, u_of_q=u_of_q,
+                               ladder=_NEWTON_LADDER)  # fmt: skip
+    # a polished candidate that certifies tol is preferred even when its gap is a little
+    # higher: its plugs are exactly uniform, the smoothed Newton iterate's are not
+    if p is not None and (p.rel <= tol or p.rel <= best.rel):
+        best = p
+    return _Refined(q_new, primal_q - local_q, best, steps, int(cells.size))
+
+
 def _apply_polish(info: TV2DInfo, u: np.ndarray, p: _Polished) -> None:
+    """Return the candidate ``p``; ``δ = 0`` marks the Newton-refined primal left unpolished."""
     u[...] = p.u
+    info.gap, info.gap_abs, info.primal = p.rel, p.gap_abs, p.primal
+    if p.delta == 0.0:
+        info.message += f"; Newton-refined primal returned unpolished (relative gap {p.rel:.3e})"
+        return
     info.plug_labels = p.labels
     info.n_plugs = p.n_plugs
     info.polished = True
-    info.gap, info.gap_abs, info.primal = p.rel, p.gap_abs, p.primal
     info.message += f"; plugs polished (δ = {p.delta:.2e}, relative gap {p.rel:.3e})"
 
 
