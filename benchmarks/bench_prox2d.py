@@ -736,7 +736,7 @@ def source_fingerprint() -> str:
     root = HERE.parent
     files = [
         root / "src/davinci_fluids/prox" / name
-        for name in ("tv2d.py", "_tv2d_kernel.py", "_tv2d_reference.py")
+        for name in ("tv2d.py", "_tv2d_kernel.py", "_tv2d_reference.py", "_tv2d_newton.py")
     ]
     digest = hashlib.sha256(b"".join(p.read_bytes() for p in files if p.exists())).hexdigest()
     try:

@@ -62,7 +62,8 @@ def build_duct(config: Config) -> Duct:
 def build_model(config: Config) -> tuple[DaVinciMaterial, Forcing, Channel | Duct]:
     """The model and domain objects a config describes (validated on construction)."""
     m = config.material
-    coords = ("x", "y") if config.geometry.kind == "duct" else ("x",)
+    kind = config.geometry.kind
+    coords = {"channel": ("x",), "duct": ("x", "y"), "pipe": ("r",)}[kind]
     material = DaVinciMaterial(
         density=m.density, normal_stress=m.normal_stress, friction=m.friction,
         coordinates=coords,
@@ -84,9 +85,15 @@ def build_model(config: Config) -> tuple[DaVinciMaterial, Forcing, Channel | Duc
         duct.wall.velocity_at(config.run.t_end)
         return material, forcing, duct
     left, right = config.walls.resolved()
-    a, b = config.geometry.x or DEFAULT_CHANNEL_X
     cells = config.geometry.cells if config.geometry.cells is not None else DEFAULT_CHANNEL_CELLS
-    channel = Channel(a, b, cells, _wall(left, "left"), _wall(right, "right"))
+    if kind == "pipe":
+        # the radial reduction: r ∈ [0, R]; r = 0 is the axis (its face has no circumference,
+        # so no friction acts there), the pipe wall is the right end
+        channel = Channel(0.0, config.geometry.radius, cells, Wall(side="left"),
+                          _wall(right, "right"))  # fmt: skip
+    else:
+        a, b = config.geometry.x or DEFAULT_CHANNEL_X
+        channel = Channel(a, b, cells, _wall(left, "left"), _wall(right, "right"))
     # evaluate every profile once on the grid, so bad expressions fail before any run
     material.density_at(channel.faces)
     material.normal_stress_at(channel.faces)
@@ -126,7 +133,8 @@ def build_simulation(
             max_iter=run.max_iter if run.max_iter is not None else DEFAULT_MAX_ITER,
         )  # fmt: skip
     else:
-        solver = ChannelGridSolver(material, forcing, channel)
+        geometry = "axisymmetric" if config.geometry.kind == "pipe" else "planar"
+        solver = ChannelGridSolver(material, forcing, channel, geometry=geometry)
     return Simulation(
         solver, v0, t_end=run.t_end, dt=run.dt, snapshots=run.snapshots,
         checkpoint_dir=checkpoint_dir, checkpoint_every=run.checkpoint_every, progress=progress,
@@ -175,15 +183,19 @@ def summarize(ds: xr.Dataset, config: Config) -> dict[str, Any]:
         for i in range(ds.sizes.get("plug_record", 0))
     ]
     events = [tuple(e) for e in json.loads(ds.attrs.get("events", "[]"))]
-    v0 = as_profile(config.initial.resolved("channel"), ("x",), "initial.velocity")
+    pipe = config.geometry.kind == "pipe"
+    names = ("r", "x") if pipe else ("x",)
+    v0 = as_profile(config.initial.resolved(config.geometry.kind), names, "initial.velocity")
     fits = fit_growth(
         rows, events,
-        initial=lambda x: v0(x=x), traction=material.traction_at, density=material.density_at,
-        domain=(channel.a, channel.b), dx=channel.dx, periodic=channel.periodic,
-        free_ends=(not channel.left.has_friction, not channel.right.has_friction),
+        initial=lambda x: v0(x=x, r=x), traction=material.traction_at,
+        density=material.density_at, domain=(channel.a, channel.b), dx=channel.dx,
+        periodic=channel.periodic,
+        free_ends=(not channel.left.has_friction, not channel.right.has_friction), axis=pipe,
     )  # fmt: skip
     return {
         "method": ds.attrs.get("method"),
+        "geometry": config.geometry.kind,
         "status": ds.attrs.get("status"),
         "t_end": float(ds.time.values[-1]),
         "snapshots": int(ds.sizes["time"]),

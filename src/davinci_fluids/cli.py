@@ -65,7 +65,10 @@ def _validate(args) -> int:
         domain = f"duct {solver.duct.shape}, {nx}x{ny} grid, {int(solver.mask.sum())} cells inside"
     else:
         channel = sim.channel if solver is None else solver.channel
-        domain = f"channel, {channel.cells} cells"
+        if getattr(solver, "geometry", "planar") == "axisymmetric":
+            domain = f"pipe of radius {channel.b:g}, {channel.cells} radial cells"
+        else:
+            domain = f"channel, {channel.cells} cells"
     print(
         f"{args.config}: valid ({domain}, method {config.run.method}, "
         f"t_end {config.run.t_end:g} s)"

@@ -42,6 +42,7 @@ def fit_growth(
     dx: float,
     periodic: bool,
     free_ends: tuple[bool, bool] = (True, True),
+    axis: bool = False,
 ) -> list[dict[str, object]]:
     """One entry per plug that grew from an extremum or a free end.
 
@@ -57,6 +58,10 @@ def fit_growth(
         The channel, for locating wall plugs and the finite-difference step.
     free_ends
         Whether the (left, right) ends are free; the t^{1/2} law holds only there.
+    axis
+        The left end is the axis r = 0 of a round pipe (the radial reduction).  A plug on the
+        axis is fitted by its radius, against the axisymmetric law with the outer flow
+        included, R = (2γp t/(ρk))^{1/3} for v₀ ≈ U − k r² (docs/axisymmetric.md).
 
     Returns
     -------
@@ -81,7 +86,8 @@ def fit_growth(
         if len(recs) < 3:
             continue
         at_wall = bool(first["at_wall"])
-        if first["cells"] > max(4 * MIN_FIT_CELLS, 0.05 * (b - a) / dx):
+        on_axis = axis and first["left"] <= a + 0.5 * dx
+        if not on_axis and first["cells"] > max(4 * MIN_FIT_CELLS, 0.05 * (b - a) / dx):
             continue  # born large (a plateau, a split, a column at rest): not grown from a point
         stop = merged_at.get(pid, np.inf)
         use = [
@@ -92,6 +98,11 @@ def fit_growth(
         if len(use) < 3:
             continue
         t = np.array([r["time"] for r in use])
+        if on_axis:
+            fit = _axis_fit(pid, t, use, initial, traction, density, a, h)
+            if fit is not None:
+                results.append(fit)
+            continue
         if at_wall:
             size = np.array([r["width"] for r in use])
             measure = "width"
@@ -125,12 +136,37 @@ def fit_growth(
     return results
 
 
-def _fit_record(pid, at_wall, origin, measure, t, size, analytic, law) -> dict[str, object]:
+def _axis_fit(pid, t, use, initial, traction, density, r0, h) -> dict[str, object] | None:
+    """The fit of a plug on a round pipe's axis (its radius), with the axisymmetric law.
+
+    ``None`` (no entry) when the axis plug did not grow from the maximum: a flat top
+    (degenerate curvature), or a plug already well above the law at its first record (a
+    plateau).  The channel's "born large" cell count does not apply here: with snapshots a few
+    steps apart, a plug on the axis of a fine radial grid spans many cells at its first record
+    while following the law.
+    """
+    size = np.array([r["right"] for r in use]) - r0
+    # v₀ is even in r on a smooth radial profile, so the centred stencil across the axis holds
+    k = abs(_curvature(initial, r0, h)) / 2.0
+    tr = float(traction(np.array([r0]))[0])
+    rho = float(density(np.array([r0]))[0])
+    scale = max(abs(float(initial(np.array([r0]))[0])), 1.0)
+    if k * h**2 < 1e-9 * scale:
+        return None
+    prefactor = float(np.cbrt(2 * tr / (rho * k)))
+    if size[0] > 1.5 * prefactor * t[0] ** (1.0 / 3.0):
+        return None
+    return _fit_record(pid, False, float(r0), "radius", t, size, (1.0 / 3.0, prefactor),
+                       _LAWS["axis"], kind="axis")  # fmt: skip
+
+
+def _fit_record(pid, at_wall, origin, measure, t, size, analytic, law,
+                kind: str | None = None) -> dict[str, object]:  # fmt: skip
     """Least-squares line in log–log coordinates, as one summary.json entry."""
     slope, intercept = np.polyfit(np.log(t), np.log(size), 1)
     return {
         "plug_id": pid,
-        "kind": "wall" if at_wall else "interior",
+        "kind": kind or ("wall" if at_wall else "interior"),
         "origin": origin,
         "size": measure,
         "fit_exponent": float(slope),
@@ -146,6 +182,7 @@ def _fit_record(pid, at_wall, origin, measure, t, size, analytic, law) -> dict[s
 _LAWS = {
     "interior": "small-time law of the local parabola: l = (3 gamma sigma t / (2 rho c2))^(1/3)",
     "wall": "free end, small-time law: w = (2 gamma sigma t / (rho |v0'|))^(1/2)",
+    "axis": "round pipe, outer flow included: R = (2 gamma p t / (rho k))^(1/3), v0 ~ U - k r^2",
 }
 
 

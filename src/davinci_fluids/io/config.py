@@ -53,10 +53,15 @@ class ForcingConfig(_Strict):
 DUCT_KEYS = ("shape", "y", "radius", "inner_radius", "center", "mask", "periodic")
 
 
-class GeometryConfig(_Strict):
-    """``kind = "channel"`` (x, cells) or ``kind = "duct"`` (shape and its sizes, cells)."""
+#: keys of [geometry] that a round pipe takes
+PIPE_KEYS = ("radius", "cells")
 
-    kind: Literal["channel", "duct"] = "channel"
+
+class GeometryConfig(_Strict):
+    """``kind = "channel"`` (x, cells), ``kind = "duct"`` (shape and its sizes, cells) or
+    ``kind = "pipe"`` (radius, cells: the exact radial reduction of a round duct)."""
+
+    kind: Literal["channel", "duct", "pipe"] = "channel"
     x: tuple[float, float] | None = None
     cells: int | tuple[int, int] | None = None
     shape: Literal["rectangle", "disk", "annulus", "mask"] | None = None
@@ -77,6 +82,18 @@ class GeometryConfig(_Strict):
                 raise _KeyedError("geometry.cells", "a channel takes one integer >= 3")
             if isinstance(self.cells, int) and self.cells < 3:
                 raise _KeyedError("geometry.cells", f"must be >= 3, got {self.cells}")
+            return self
+        if self.kind == "pipe":
+            extra = [k for k in ("x", *DUCT_KEYS) if k not in PIPE_KEYS and getattr(self, k)
+                     is not None]  # fmt: skip
+            if extra:
+                raise _KeyedError(f"geometry.{extra[0]}", "not used by kind = 'pipe' (its keys: "
+                                  "radius, cells)")  # fmt: skip
+            if self.radius is None:
+                raise _KeyedError("geometry.radius", "required for kind = 'pipe'")
+            if self.cells is not None and (not isinstance(self.cells, int) or self.cells < 3):
+                raise _KeyedError("geometry.cells", f"a pipe takes one integer >= 3 (radial "
+                                  f"cells), got {self.cells}")  # fmt: skip
             return self
         shape = self.shape or "rectangle"
         if self.cells is not None and isinstance(self.cells, int):
@@ -136,13 +153,15 @@ class WallsConfig(_Strict):
 
 class InitialConfig(_Strict):
     velocity: ProfileValue | None = Field(
-        None, description="v(x, 0) or v(x, y, 0) [m s-1]; default 1 - x**2 (duct: 1 - x**2 - y**2)"
+        None,
+        description="v(x, 0), v(x, y, 0) or (pipe) v(r, 0) [m s-1]; default 1 - x**2 "
+        "(duct: 1 - x**2 - y**2, pipe: 1 - r**2)",
     )
 
     def resolved(self, kind: str) -> ProfileValue:
         if self.velocity is not None:
             return self.velocity
-        return "1 - x**2" if kind == "channel" else "1 - x**2 - y**2"
+        return {"channel": "1 - x**2", "duct": "1 - x**2 - y**2", "pipe": "1 - r**2"}[kind]
 
 
 class RunConfig(_Strict):
@@ -199,6 +218,15 @@ class Config(_Strict):
             )
         if duct and (self.walls.left is not None or self.walls.right is not None):
             raise _KeyedError("walls", "a duct has one wall: give type/friction/velocity")
+        if self.geometry.kind == "pipe":
+            if self.run.method != "grid":
+                raise _KeyedError("run.method", "a pipe is solved with method = 'grid' only")
+            if self.walls.type == "periodic":
+                raise _KeyedError("walls.type", "a pipe wall is 'free' or 'frictional'")
+            if self.walls.left is not None or self.walls.right is not None:
+                raise _KeyedError(
+                    "walls", "a pipe has one wall, at r = radius: give type/friction/velocity"
+                )
         return self
 
 

@@ -48,7 +48,8 @@ class DaVinciMaterial:
     coordinates
         The variables of the profiles: ``("x",)`` for the channel, ``("x", "y")`` for a duct
         cross-section, where ``normal_stress`` is the isotropic lateral stress
-        p = σ_xx = σ_yy (THEORY.md §3).
+        p = σ_xx = σ_yy (THEORY.md §3), ``("r",)`` for a round pipe (the radial reduction).
+        The ``*_at`` methods take the positions in this order.
     """
 
     density: Profile | ProfileSpec = 1.0
@@ -75,7 +76,7 @@ class DaVinciMaterial:
                 )
 
     def _coords(self, x, y) -> dict[str, np.ndarray]:
-        return {"x": x} if y is None else {"x": x, "y": y}
+        return _named(self.coordinates, x, y)
 
     def density_at(self, x: np.ndarray, y: np.ndarray | None = None) -> np.ndarray:
         """ρ at positions ``x`` (and ``y``) [kg m⁻³]; ConfigError where not positive."""
@@ -94,6 +95,14 @@ class DaVinciMaterial:
         return self.friction * self.normal_stress_at(x, y)
 
 
+def _named(names: tuple[str, ...], x, y) -> dict[str, np.ndarray]:
+    """The positions ``x`` (and ``y``) under the profile variable names, in order."""
+    values = (x,) if y is None else (x, y)
+    if len(values) != len(names):
+        raise ValueError(f"expected {len(names)} coordinate arrays ({', '.join(names)})")
+    return dict(zip(names, values, strict=True))
+
+
 @dataclass(frozen=True)
 class Forcing:
     """Body forces along the flow direction ẑ.
@@ -106,7 +115,7 @@ class Forcing:
         Optional extra force density f(x, t) [N m⁻³] (a stirring force); number or expression
         in ``x`` and ``t`` (duct: ``x``, ``y`` and ``t``).
     coordinates
-        Spatial variables: ``("x",)`` (channel) or ``("x", "y")`` (duct).
+        Spatial variables: ``("x",)`` (channel), ``("x", "y")`` (duct) or ``("r",)`` (pipe).
     """
 
     gravity: float = 0.0
@@ -125,5 +134,4 @@ class Forcing:
         if self.body_force is None:
             shape = np.broadcast_shapes(np.shape(x), np.shape(y) if y is not None else ())
             return np.zeros(shape)
-        coords = {"x": x} if y is None else {"x": x, "y": y}
-        return self.body_force(**coords, t=t)  # type: ignore[operator]
+        return self.body_force(**_named(self.coordinates, x, y), t=t)  # type: ignore[operator]

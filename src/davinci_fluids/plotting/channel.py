@@ -33,7 +33,8 @@ def plot_profiles(ds: xr.Dataset, path: str | Path, max_curves: int = 6) -> None
             for lo, hi in spans:
                 ax.axvspan(lo, hi, color=color, alpha=0.12, lw=0)
                 ax.hlines(ds.plug_velocity.values[k], lo, hi, color=color, lw=3.0, alpha=0.9)
-    ax.set_xlabel("x [m]")
+    pipe = str(ds.attrs.get("geometry", "")).startswith("pipe")
+    ax.set_xlabel("r (distance from the pipe axis) [m]" if pipe else "x [m]")
     ax.set_ylabel("velocity v [m/s]")
     ax.set_title("Velocity profiles; shaded: plug regions (thick: plug velocity)")
     ax.legend(fontsize=8, loc="best")

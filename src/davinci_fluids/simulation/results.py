@@ -18,7 +18,7 @@ import numpy as np
 import xarray as xr
 
 from davinci_fluids._version import __version__
-from davinci_fluids.analysis.budgets import BUDGET_VARIABLES
+from davinci_fluids.analysis.budgets import BUDGET_VARIABLES, BUDGET_VARIABLES_2D
 from davinci_fluids.analysis.plugs import (
     PlugRun,
     PlugTracker,
@@ -61,8 +61,12 @@ def grid_plug_records(
     dx: float,
     mass: np.ndarray,
     periodic: bool,
+    axis: bool = False,
 ) -> tuple[np.ndarray, list[dict[str, float]], list[tuple[float, str, tuple[int, ...]]]]:
     """Detect and track plugs in gridded snapshots; forces from the face fluxes.
+
+    ``axis``: the left end is a round pipe's axis r = 0, not a wall (``at_wall`` is then set
+    only by the right end, the pipe wall).
 
     Returns the (time, x) plug-id map, one record per plug per snapshot, and the events.
     The friction force on a plug is the boundary integral (FrictionForce): the friction stress
@@ -88,7 +92,7 @@ def grid_plug_records(
             cells = cells_of(run, n)
             plug_map[j, cells] = pid
             whole = run.stop - run.start >= n
-            at_wall = (not periodic) and (run.start == 0 or run.stop == n)
+            at_wall = (not periodic) and ((run.start == 0 and not axis) or run.stop == n)
             if whole:
                 left, right = x[0] - 0.5 * dx, x[-1] + 0.5 * dx
             else:
@@ -222,6 +226,7 @@ def assemble(
     budgets: dict[str, np.ndarray] | None,
     friction_stress: np.ndarray | None,
     attrs: dict[str, Any],
+    budget_meta: dict[str, tuple[str, str]] = BUDGET_VARIABLES,
 ) -> xr.Dataset:
     """Build the Dataset from arrays (shared by the grid and front-tracking paths)."""
     psi = np.array([psi_cells(v, dx, periodic=periodic) for v in velocity])
@@ -250,7 +255,7 @@ def assemble(
             {"units": "Pa", "long_name": "friction stress gamma*sigma_xx*sgn(dv/dx) on faces, last step"},
         )  # fmt: skip
     for name, values in (budgets or {}).items():
-        long_name, units = BUDGET_VARIABLES[name]
+        long_name, units = budget_meta[name]
         ds[name] = ("time", values, {"units": units, "long_name": long_name})
     ds = ds.assign(records_to_variables(rows))
     ds.attrs.update(attrs)
@@ -271,8 +276,9 @@ def build_dataset(sim, state) -> xr.Dataset:
     times, velocity, flux, step_dt, impulse = snaps.arrays()
     dx = solver.channel.dx
     periodic = solver.channel.periodic
+    pipe = getattr(solver, "geometry", "planar") == "axisymmetric"
     plug_map, rows, events = grid_plug_records(
-        times, velocity, flux, step_dt, impulse, solver.x, dx, solver.mass, periodic
+        times, velocity, flux, step_dt, impulse, solver.x, dx, solver.mass, periodic, pipe
     )
     budgets = {name: np.array([b[name] for b in snaps.budget]) for name in BUDGET_VARIABLES}
     with np.errstate(invalid="ignore"):
@@ -288,7 +294,20 @@ def build_dataset(sim, state) -> xr.Dataset:
         "steps_done": state.steps_done,
         **sim.provenance,
     }
-    return assemble(
+    if pipe:
+        attrs["geometry"] = "pipe (exact radial reduction: x is the distance r from the axis)"
+    ds = assemble(
         times=times, x=solver.x, dx=dx, velocity=velocity, plug_map=plug_map, rows=rows,
         events=events, periodic=periodic, budgets=budgets, friction_stress=stress, attrs=attrs,
+        budget_meta=BUDGET_VARIABLES_2D if pipe else BUDGET_VARIABLES,
     )  # fmt: skip
+    if pipe:
+        # per unit length of pipe (integrals over the cross-section), not per unit area
+        ds.x.attrs["long_name"] = "cell centre distance r from the pipe axis"
+        ds.plug_mass.attrs["units"] = "kg m-1"
+        ds.plug_friction_force.attrs["units"] = "N m-1"
+        ds.friction_stress.attrs["long_name"] = (
+            "friction force per unit length gamma*p*2*pi*r*sgn(dv/dr) on faces, last step"
+        )
+        ds.friction_stress.attrs["units"] = "N m-1"
+    return ds

@@ -126,11 +126,17 @@ class ChannelGridSolver:
 
     # --- the loop's interface (shared with the duct solver) --------------------------------
     def initial_velocity(self, spec) -> np.ndarray:
-        """v(x, 0) on the cells [m s⁻¹]: number, expression in x, callable or array."""
+        """v(x, 0) on the cells [m s⁻¹]: number, expression in x, callable or array.
+
+        For a round pipe an expression may use ``r`` (the distance from the axis) as well as
+        ``x`` (the same coordinate); a callable takes ``x``.
+        """
         if isinstance(spec, np.ndarray) and spec.ndim == 1:
             v0 = np.asarray(spec, dtype=float)
             if v0.shape != self.x.shape:
                 raise ConfigError("initial.velocity", f"array must have {self.x.size} values")
+        elif self.geometry == "axisymmetric" and not callable(spec):
+            v0 = as_profile(spec, ("r", "x"), "initial.velocity")(r=self.x, x=self.x)
         else:
             v0 = as_profile(spec, ("x",), "initial.velocity")(x=self.x)
         if not np.all(np.isfinite(v0)):
