@@ -814,7 +814,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--peer-cap",
         type=float,
-        default=120.0,
+        default=250.0,
         help="time cap of each peer's sweep per case at 256² (s; ∝ n), %(default)s",
     )
     ap.add_argument(
