@@ -23,10 +23,27 @@ import sys
 import time
 
 import numpy as np
-from _common import cpu_snapshot, other_load
+from _common import cpu_snapshot, other_load, write_section
 from bench_prox2d import IMAGES, RESULTS, machine_info, run_ours, run_pyprox, run_skimage, warmup
 
 SECTION = "## 2D prox: re-timed rows"
+
+
+INTRO = (
+    "Rows of the section above whose single-call timing of ours decided the goal, re-timed "
+    "with `benchmarks/retime_prox2d.py` (medians of alternating calls, same process, same "
+    "arrays; the peer at the K the main run chose, whose gap it certified there)."
+)
+
+
+def update_section(line: str, tag: str, path) -> None:
+    """Put ``line`` into the section, replacing the earlier line of the same case (``tag``)."""
+    text = path.read_text() if path.exists() else ""
+    m = re.search(rf"^{re.escape(SECTION)}\s*$(.*?)(?=^## |\Z)", text, re.M | re.S)
+    kept = [] if m is None else [
+        ln for ln in m.group(1).splitlines() if ln.startswith("- ") and not ln.startswith(tag)
+    ]  # fmt: skip
+    write_section(SECTION, f"{INTRO}\n\n" + "\n".join([*kept, line]), path)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -71,24 +88,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     log(line)
     if not args.no_write:
-        intro = (
-            "Rows of the section above whose single-call timing of ours decided the goal, "
-            "re-timed with `benchmarks/retime_prox2d.py` (medians of alternating calls, same "
-            "process, same arrays; the peer at the K the main run chose, whose gap it "
-            "certified there)."
-        )
-        text = RESULTS.read_text() if RESULTS.exists() else ""
-        pat = re.compile(rf"^{re.escape(SECTION)}\s*$(.*?)(?=^## |\Z)", re.M | re.S)
-        m = pat.search(text)
-        old_lines = [] if m is None else [
-            ln for ln in m.group(1).splitlines() if ln.startswith("- ")
-            and not ln.startswith(f"- {args.image} {args.n}², gap {args.tol:.0e}:")
-        ]  # fmt: skip
-        body = f"{SECTION}\n\n{intro}\n\n" + "\n".join([*old_lines, line]) + "\n"
-        new = (
-            pat.sub(lambda _m: body + "\n", text, count=1) if m else text.rstrip() + "\n\n" + body
-        )
-        RESULTS.write_text(new.rstrip() + "\n")
+        update_section(line, f"- {args.image} {args.n}², gap {args.tol:.0e}:", RESULTS)
         log(f"wrote section '{SECTION}' of {RESULTS}")
     return 0
 

@@ -2,12 +2,14 @@
 
 import csv
 import json
+import tomllib
 
 import numpy as np
 import pytest
 import xarray as xr
 from cli_helpers import davinci, write
 
+import davinci_fluids as dv
 from davinci_fluids import analytic
 from davinci_fluids.api import build_simulation, summarize
 from davinci_fluids.errors import ConfigError
@@ -68,8 +70,6 @@ def test_pipe_run_end_to_end_and_the_axisymmetric_law(tmp_path):
 
 def test_pipe_config_equals_the_python_radial_solver():
     """The config path builds exactly the Python API's ``geometry="axisymmetric"`` solver."""
-    import davinci_fluids as dv
-
     config = parse_config(_toml(PIPE))
     ds = build_simulation(config, progress=False).run()
     material = dv.DaVinciMaterial(1.0, 1.0, 0.5)
@@ -82,8 +82,6 @@ def test_pipe_config_equals_the_python_radial_solver():
 
 
 def _toml(text):
-    import tomllib
-
     return tomllib.loads(text)
 
 

@@ -120,20 +120,27 @@ def fit_growth(
             size = np.array([r["width"] for r in use]) / 2.0
             measure = "half_width"
             origin = _centre(first, (a, b), periodic)
-            c2 = abs(_curvature(initial, origin, h)) / 2.0
-            tr = float(traction(np.array([origin]))[0])
-            rho = float(density(np.array([origin]))[0])
-            # a curvature below round-off of the difference formula means a degenerate extremum
-            scale = max(abs(float(initial(np.array([origin]))[0])), 1.0)
-            degenerate = c2 * h**2 < 1e-9 * scale
-            analytic = (
-                (None, None)
-                if degenerate
-                else (1.0 / 3.0, float(np.cbrt(3 * tr / (2 * rho * c2))))
-            )
+            local = _local_parabola(initial, traction, density, origin, h)
+            analytic = (None, None)
+            if local is not None:
+                c2, tr, rho = local
+                analytic = (1.0 / 3.0, float(np.cbrt(3 * tr / (2 * rho * c2))))
         law = _LAWS["wall" if at_wall else "interior"] if analytic[0] else None
         results.append(_fit_record(pid, at_wall, float(origin), measure, t, size, analytic, law))
     return results
+
+
+def _local_parabola(initial, traction, density, x: float, h: float):
+    """``(c₂, γσ, ρ)`` at an extremum x, with v₀ ≈ v₀(x) − c₂ (ξ − x)²; ``None`` if degenerate.
+
+    A curvature below the round-off of the difference formula means a degenerate extremum (no
+    closed-form prefactor).
+    """
+    c2 = abs(_curvature(initial, x, h)) / 2.0
+    scale = max(abs(float(initial(np.array([x]))[0])), 1.0)
+    if c2 * h**2 < 1e-9 * scale:
+        return None
+    return c2, float(traction(np.array([x]))[0]), float(density(np.array([x]))[0])
 
 
 def _axis_fit(pid, t, use, initial, traction, density, r0, h) -> dict[str, object] | None:
@@ -147,12 +154,10 @@ def _axis_fit(pid, t, use, initial, traction, density, r0, h) -> dict[str, objec
     """
     size = np.array([r["right"] for r in use]) - r0
     # v₀ is even in r on a smooth radial profile, so the centred stencil across the axis holds
-    k = abs(_curvature(initial, r0, h)) / 2.0
-    tr = float(traction(np.array([r0]))[0])
-    rho = float(density(np.array([r0]))[0])
-    scale = max(abs(float(initial(np.array([r0]))[0])), 1.0)
-    if k * h**2 < 1e-9 * scale:
+    local = _local_parabola(initial, traction, density, r0, h)
+    if local is None:
         return None
+    k, tr, rho = local
     prefactor = float(np.cbrt(2 * tr / (rho * k)))
     if size[0] > 1.5 * prefactor * t[0] ** (1.0 / 3.0):
         return None

@@ -89,7 +89,7 @@ class TV2DInfo:
     newton_steps : int
         Newton steps of the local refinement (iso only; 0: not used), over all attempts.
     newton_cells : int
-        Size of the last refinement block (its cells, without the ring).
+        Size of the last refinement block (its unknown cells).
     """
 
     gap: float
