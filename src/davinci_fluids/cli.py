@@ -55,22 +55,12 @@ def _load(config_path: str | None):
 
 
 def _validate(args) -> int:
-    from davinci_fluids.api import build_simulation
+    from davinci_fluids.api import build, build_simulation
 
     config = _load(args.config)
-    sim = build_simulation(config)  # builds every object: profiles evaluated, solver checks
-    solver = getattr(sim, "solver", None)
-    if getattr(solver, "name", "") == "duct":
-        nx, ny = solver.duct.cells
-        domain = f"duct {solver.duct.shape}, {nx}x{ny} grid, {int(solver.mask.sum())} cells inside"
-    else:
-        channel = sim.channel if solver is None else solver.channel
-        if getattr(solver, "geometry", "planar") == "axisymmetric":
-            domain = f"pipe of radius {channel.b:g}, {channel.cells} radial cells"
-        else:
-            domain = f"channel, {channel.cells} cells"
+    build_simulation(config)  # builds every object: profiles evaluated, solver checks
     print(
-        f"{args.config}: valid ({domain}, method {config.run.method}, "
+        f"{args.config}: valid ({build(config).description}, method {config.run.method}, "
         f"t_end {config.run.t_end:g} s)"
     )
     return 0
@@ -113,9 +103,7 @@ def _run(args) -> int:
         ds = sim.run(resume=resume_state) if resume_state is not None else sim.run()
     except SimulationError as exc:
         failure = exc
-        from davinci_fluids.simulation.results import build_dataset
-
-        ds = build_dataset(sim, sim.state)
+        ds = sim.dataset()
     write_outputs(ds, out, summarize(ds, config), figures=config.output.figures)
     elapsed = time.perf_counter() - started
     status = ds.attrs.get("status", "complete")

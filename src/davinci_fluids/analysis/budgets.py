@@ -23,34 +23,98 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-#: name -> (long name, units) for the budget time series written to result.nc
-BUDGET_VARIABLES = {
-    "momentum": ("total momentum per unit area ∫ρv dx", "kg m-1 s-1"),
-    "kinetic_energy": ("kinetic energy per unit area ∫½ρv² dx", "J m-2"),
-    "impulse_forcing": ("cumulative impulse of gravity and body force", "kg m-1 s-1"),
-    "impulse_walls": ("cumulative impulse of wall friction", "kg m-1 s-1"),
-    "work_forcing": ("cumulative work of gravity and body force", "J m-2"),
-    "work_walls": ("cumulative work of moving walls", "J m-2"),
-    "dissipation_friction": ("cumulative Coulomb friction dissipation", "J m-2"),
-    "dissipation_numerical": ("cumulative numerical dissipation of implicit Euler", "J m-2"),
+def _series(per: str, integral: str, momentum: str, energy: str) -> dict[str, tuple[str, str]]:
+    """The eight budget series with the units of one measure (impulses share the momentum's
+    units, works and dissipations the energy's)."""
+    return {
+        "momentum": (f"total momentum{per} ∫ρv {integral}", momentum),
+        "kinetic_energy": (f"kinetic energy{per} ∫½ρv² {integral}", energy),
+        "impulse_forcing": ("cumulative impulse of gravity and body force", momentum),
+        "impulse_walls": ("cumulative impulse of wall friction", momentum),
+        "work_forcing": ("cumulative work of gravity and body force", energy),
+        "work_walls": ("cumulative work of moving walls", energy),
+        "dissipation_friction": ("cumulative Coulomb friction dissipation", energy),
+        "dissipation_numerical": ("cumulative numerical dissipation of implicit Euler", energy),
+    }
+
+
+#: name -> (long name, units) for the budget time series of a channel (per unit area)
+BUDGET_VARIABLES = _series(" per unit area", "dx", "kg m-1 s-1", "J m-2")
+#: the same series for a duct or pipe, per unit length (integrals over the cross-section)
+BUDGET_VARIABLES_2D = _series(" per unit length", "dA", "kg s-1", "J m-1")
+#: the same series for a 3D body (integrals over the volume)
+BUDGET_VARIABLES_3D = _series("", "dV", "kg m s-1", "J")
+
+_BY_MEASURE = {
+    "area": BUDGET_VARIABLES,
+    "length": BUDGET_VARIABLES_2D,
+    "volume": BUDGET_VARIABLES_3D,
 }
 
-#: the same series for a duct, per unit length of duct (integrals over the cross-section)
-BUDGET_VARIABLES_2D = {
-    "momentum": ("total momentum per unit length ∫ρv dA", "kg s-1"),
-    "kinetic_energy": ("kinetic energy per unit length ∫½ρv² dA", "J m-1"),
-    "impulse_forcing": ("cumulative impulse of gravity and body force", "kg s-1"),
-    "impulse_walls": ("cumulative impulse of wall friction", "kg s-1"),
-    "work_forcing": ("cumulative work of gravity and body force", "J m-1"),
-    "work_walls": ("cumulative work of moving walls", "J m-1"),
-    "dissipation_friction": ("cumulative Coulomb friction dissipation", "J m-1"),
-    "dissipation_numerical": ("cumulative numerical dissipation of implicit Euler", "J m-1"),
-}
+
+def budget_variables(grid) -> dict[str, tuple[str, str]]:
+    """Names, long names and units of the budget series for a grid: per unit area of a
+    channel's cross-section, per unit length of a duct or pipe, or totals of a 3D body
+    (the grid's :attr:`~davinci_fluids.grids.Grid.measure_per`)."""
+    return _BY_MEASURE[grid.measure_per]
+
+
+@dataclass(frozen=True)
+class BudgetIncrement:
+    """What one step adds to the cumulative budget terms (computed by the stepper, which
+    alone knows where its impulses act; see :meth:`Budget.add`)."""
+
+    impulse_forcing: float = 0.0
+    work_forcing: float = 0.0
+    impulse_walls: float = 0.0
+    work_walls: float = 0.0
+    dissipation_friction: float = 0.0
+    dissipation_numerical: float = 0.0
+
+    def __add__(self, other: BudgetIncrement) -> BudgetIncrement:
+        return BudgetIncrement(
+            *(getattr(self, f.name) + getattr(other, f.name) for f in fields(self))
+        )
+
+
+def channel_increment(
+    before: np.ndarray,
+    after: np.ndarray,
+    mass: np.ndarray,
+    impulse: np.ndarray,
+    flux: np.ndarray,
+    wall_velocity: tuple[float, float],
+    periodic: bool,
+) -> BudgetIncrement:
+    """One implicit channel step's budget terms from its face impulses (module docstring).
+
+    Dissipation is the Coulomb law s·jump on every face; by complementarity this is
+    Δt·capacity·|jump|, a sum of non-negative terms.
+    """
+    jumps = np.diff(after)
+    dissipation = float(np.sum(flux[1:-1] * jumps))
+    impulse_walls = work_walls = 0.0
+    if periodic:
+        dissipation += float(flux[0] * (after[0] - after[-1]))
+    else:
+        v_left, v_right = wall_velocity
+        dissipation += float(flux[0] * (after[0] - v_left) + flux[-1] * (v_right - after[-1]))
+        impulse_walls = float(flux[-1] - flux[0])
+        work_walls = float(v_right * flux[-1] - v_left * flux[0])
+    return BudgetIncrement(
+        impulse_forcing=float(np.sum(impulse)),
+        work_forcing=float(np.sum(after * impulse)),
+        impulse_walls=impulse_walls,
+        work_walls=work_walls,
+        dissipation_friction=dissipation,
+        dissipation_numerical=float(0.5 * np.sum(mass * (after - before) ** 2)),
+    )
 
 
 @dataclass
 class Budget:
-    """Cumulative budget terms since t = 0 (per unit area of the channel's cross-section)."""
+    """Cumulative budget terms since t = 0 (per unit measure of the grid's missing axes:
+    per unit area of a channel's cross-section, per unit length of a duct or pipe)."""
 
     momentum: float = 0.0
     kinetic_energy: float = 0.0
@@ -72,6 +136,13 @@ class Budget:
     def as_dict(self) -> dict[str, float]:
         return {f.name: getattr(self, f.name) for f in fields(self)}
 
+    def add(self, after: np.ndarray, mass: np.ndarray, increment: BudgetIncrement) -> None:
+        """Accumulate one step: the state terms from ``after``, the rest from ``increment``."""
+        self.momentum = float(np.sum(mass * after))
+        self.kinetic_energy = float(0.5 * np.sum(mass * after**2))
+        for f in fields(increment):
+            setattr(self, f.name, getattr(self, f.name) + float(getattr(increment, f.name)))
+
     def add_step(
         self,
         before: np.ndarray,
@@ -82,50 +153,9 @@ class Budget:
         wall_velocity: tuple[float, float],
         periodic: bool,
     ) -> None:
-        """Accumulate one implicit step (see module docstring for the identities)."""
-        self.momentum = float(np.sum(mass * after))
-        self.kinetic_energy = float(0.5 * np.sum(mass * after**2))
-        self.impulse_forcing += float(np.sum(impulse))
-        self.work_forcing += float(np.sum(after * impulse))
-        # Dissipation from the Coulomb law s·jump on every face; by complementarity this is
-        # Δt·capacity·|jump|, a sum of non-negative terms.
-        jumps = np.diff(after)
-        dissipation = float(np.sum(flux[1:-1] * jumps))
-        if periodic:
-            dissipation += float(flux[0] * (after[0] - after[-1]))
-        else:
-            v_left, v_right = wall_velocity
-            dissipation += float(flux[0] * (after[0] - v_left) + flux[-1] * (v_right - after[-1]))
-            self.impulse_walls += float(flux[-1] - flux[0])
-            self.work_walls += float(v_right * flux[-1] - v_left * flux[0])
-        self.dissipation_friction += dissipation
-        self.dissipation_numerical += float(0.5 * np.sum(mass * (after - before) ** 2))
-
-    def add_step_terms(
-        self,
-        after: np.ndarray,
-        mass: np.ndarray,
-        impulse: np.ndarray,
-        *,
-        wall_impulse: float,
-        wall_work: float,
-        dissipation: float,
-        numerical: float,
-    ) -> None:
-        """Accumulate one step whose wall and friction terms the solver computed (the duct).
-
-        Same identities as :meth:`add_step`; the duct solver evaluates the wall impulse
-        Σ(−q_wall), the wall work V_w·(wall impulse) and the Coulomb dissipation
-        ⟨K u − b, q⟩ from the dual of its step (:mod:`davinci_fluids.solvers.duct`).
-        """
-        self.momentum = float(np.sum(mass * after))
-        self.kinetic_energy = float(0.5 * np.sum(mass * after**2))
-        self.impulse_forcing += float(np.sum(impulse))
-        self.work_forcing += float(np.sum(after * impulse))
-        self.impulse_walls += float(wall_impulse)
-        self.work_walls += float(wall_work)
-        self.dissipation_friction += float(dissipation)
-        self.dissipation_numerical += float(numerical)
+        """Accumulate one implicit channel step (:func:`channel_increment`)."""
+        self.add(after, mass, channel_increment(before, after, mass, impulse, flux,
+                                                wall_velocity, periodic))  # fmt: skip
 
 
 def momentum_residual(budget: Budget, initial: Budget) -> float:

@@ -27,7 +27,7 @@ from scipy import ndimage
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
-from davinci_fluids.prox._tv2d_reference import wall_faces
+from davinci_fluids.grids.base import wall_faces
 
 __all__ = [
     "PlugTracker2D",
@@ -301,10 +301,11 @@ class PlugTracker2D:
 def wall_cells_of(mask: np.ndarray, periodic: Periodic = (False, False)) -> np.ndarray:
     """Inside cells with a wall face: a face to an outside cell or to a non-periodic box edge.
 
-    The same wall faces as :meth:`davinci_fluids.geometry.duct.Duct.wall_faces`.
+    ``periodic`` is (in x, in y), as everywhere in this module, whose arrays are (y, x).  The
+    faces are the grid's (:func:`davinci_fluids.grids.base.wall_faces`, in array-axis order),
+    which the duct solver and tv2d use too, so analysis and solver agree by construction.
     """
     px, py = periodic
-    # tv2d's own wall faces (its axes are (y, x)), so analysis and solver agree by construction
     return wall_faces(np.asarray(mask, dtype=bool), (py, px)).any(axis=0)
 
 

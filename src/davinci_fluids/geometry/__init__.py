@@ -1,5 +1,5 @@
-"""Domains: the 1D channel (and, later, 2D duct cross-sections)."""
+"""Former name of :mod:`davinci_fluids.domains` (kept so that existing imports work)."""
 
-from davinci_fluids.geometry.channel import Channel, Wall
+from davinci_fluids.domains import Channel, Duct, Wall
 
-__all__ = ["Channel", "Wall"]
+__all__ = ["Channel", "Duct", "Wall"]

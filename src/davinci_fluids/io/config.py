@@ -15,11 +15,13 @@ from pydantic import (
     BaseModel,
     ConfigDict,
     Field,
+    SerializeAsAny,
     ValidationError,
     field_validator,
     model_validator,
 )
 
+from davinci_fluids._toml import dumps as toml_dumps
 from davinci_fluids.errors import ConfigError
 
 Number = float
@@ -49,22 +51,72 @@ class ForcingConfig(_Strict):
     body_force: ProfileValue = Field(0.0, description="f(x, t) [N m-3]: number or expression")
 
 
-#: keys of [geometry] that only a duct takes
-DUCT_KEYS = ("shape", "y", "radius", "inner_radius", "center", "mask", "periodic")
+class GeometryBase(_Strict):
+    """What every ``[geometry]`` table has: its ``kind``, which picks the schema of the rest
+    (a discriminated union, extensible through
+    :func:`davinci_fluids.io.registry.register_kind`)."""
+
+    kind: str = "channel"
 
 
-#: keys of [geometry] that a round pipe takes
-PIPE_KEYS = ("radius", "cells")
+def _one_int(value, key_kind: str):
+    if value is not None and (not isinstance(value, int) or isinstance(value, bool)):
+        raise _KeyedError("geometry.cells", f"{key_kind} takes one integer >= 3, got {value}")
+    if value is not None and value < 3:
+        raise _KeyedError("geometry.cells", f"must be >= 3, got {value}")
+    return value
 
 
-class GeometryConfig(_Strict):
-    """``kind = "channel"`` (x, cells), ``kind = "duct"`` (shape and its sizes, cells) or
-    ``kind = "pipe"`` (radius, cells: the exact radial reduction of a round duct)."""
+class ChannelGeometry(GeometryBase):
+    """``kind = "channel"``: the interval x ∈ [a, b] in ``cells`` cells."""
 
-    kind: Literal["channel", "duct", "pipe"] = "channel"
-    x: tuple[float, float] | None = None
+    kind: Literal["channel"] = "channel"
+    x: tuple[float, float] = (-1.0, 1.0)
+    cells: int | tuple[int, ...] = 400
+
+    @model_validator(mode="after")
+    def _cells(self) -> ChannelGeometry:
+        _one_int(self.cells, "a channel")
+        return self
+
+
+class PipeGeometry(GeometryBase):
+    """``kind = "pipe"``: a round pipe of ``radius`` by its exact radial reduction."""
+
+    kind: Literal["pipe"] = "pipe"
+    radius: float | None = Field(None, gt=0, allow_inf_nan=False)
+    cells: int | tuple[int, ...] = 400
+
+    @model_validator(mode="after")
+    def _checks(self) -> PipeGeometry:
+        if self.radius is None:
+            raise _KeyedError("geometry.radius", "required for kind = 'pipe'")
+        if not isinstance(self.cells, int) or self.cells < 3:
+            raise _KeyedError("geometry.cells", f"a pipe takes one integer >= 3 (radial "
+                              f"cells), got {self.cells}")  # fmt: skip
+        return self
+
+
+#: keys each duct shape takes besides kind, shape and cells
+DUCT_SHAPE_KEYS = {
+    "rectangle": ("x", "y", "periodic"),
+    "disk": ("radius", "center"),
+    "annulus": ("radius", "inner_radius", "center"),
+    "mask": ("mask", "x", "y"),
+}
+_DUCT_REQUIRED = {"rectangle": (), "disk": ("radius",), "annulus": ("radius", "inner_radius"),
+                  "mask": ("mask",)}  # fmt: skip
+#: default grid of a duct (a mask brings its own)
+DEFAULT_DUCT_CELLS = (64, 64)
+
+
+class DuctGeometry(GeometryBase):
+    """``kind = "duct"``: a cross-section (rectangle, disk, annulus or mask) on a grid."""
+
+    kind: Literal["duct"] = "duct"
+    shape: Literal["rectangle", "disk", "annulus", "mask"] = "rectangle"
     cells: int | tuple[int, int] | None = None
-    shape: Literal["rectangle", "disk", "annulus", "mask"] | None = None
+    x: tuple[float, float] | None = None
     y: tuple[float, float] | None = None
     radius: float | None = Field(None, gt=0, allow_inf_nan=False)
     inner_radius: float | None = Field(None, gt=0, allow_inf_nan=False)
@@ -73,47 +125,33 @@ class GeometryConfig(_Strict):
     periodic: tuple[bool, bool] | None = None
 
     @model_validator(mode="after")
-    def _per_kind(self) -> GeometryConfig:
-        if self.kind == "channel":
-            extra = [k for k in DUCT_KEYS if getattr(self, k) is not None]
-            if extra:
-                raise _KeyedError(f"geometry.{extra[0]}", "only for kind = 'duct'")
-            if self.cells is not None and not isinstance(self.cells, int):
-                raise _KeyedError("geometry.cells", "a channel takes one integer >= 3")
-            if isinstance(self.cells, int) and self.cells < 3:
-                raise _KeyedError("geometry.cells", f"must be >= 3, got {self.cells}")
-            return self
-        if self.kind == "pipe":
-            extra = [k for k in ("x", *DUCT_KEYS) if k not in PIPE_KEYS and getattr(self, k)
-                     is not None]  # fmt: skip
-            if extra:
-                raise _KeyedError(f"geometry.{extra[0]}", "not used by kind = 'pipe' (its keys: "
-                                  "radius, cells)")  # fmt: skip
-            if self.radius is None:
-                raise _KeyedError("geometry.radius", "required for kind = 'pipe'")
-            if self.cells is not None and (not isinstance(self.cells, int) or self.cells < 3):
-                raise _KeyedError("geometry.cells", f"a pipe takes one integer >= 3 (radial "
-                                  f"cells), got {self.cells}")  # fmt: skip
-            return self
-        shape = self.shape or "rectangle"
+    def _per_shape(self) -> DuctGeometry:
+        shape = self.shape
         if self.cells is not None and isinstance(self.cells, int):
             raise _KeyedError("geometry.cells", f"a duct takes [nx, ny], got {self.cells}")
-        needs = {"rectangle": (), "disk": ("radius",), "annulus": ("radius", "inner_radius"),
-                 "mask": ("mask",)}[shape]  # fmt: skip
-        missing = [k for k in needs if getattr(self, k) is None]
+        missing = [k for k in _DUCT_REQUIRED[shape] if getattr(self, k) is None]
         if missing:
             raise _KeyedError(f"geometry.{missing[0]}", f"required for shape = {shape!r}")
-        allowed = {"rectangle": ("x", "y", "periodic"), "disk": ("radius", "center"),
-                   "annulus": ("radius", "inner_radius", "center"),
-                   "mask": ("mask", "x", "y")}[shape]  # fmt: skip
-        wrong = [k for k in ("x", *DUCT_KEYS) if k != "shape" and getattr(self, k) is not None
-                 and k not in allowed]  # fmt: skip
+        allowed = DUCT_SHAPE_KEYS[shape]
+        wrong = [k for k in ("x", "y", "radius", "inner_radius", "center", "mask", "periodic")
+                 if getattr(self, k) is not None and k not in allowed]  # fmt: skip
         if wrong:
             raise _KeyedError(
                 f"geometry.{wrong[0]}",
                 f"not used by shape = {shape!r} (its keys: {', '.join(allowed)}, cells)",
             )
         return self
+
+
+#: the built-in geometry schemas by kind (the registry adds its own on registration)
+GEOMETRIES: dict[str, type[GeometryBase]] = {
+    "channel": ChannelGeometry,
+    "pipe": PipeGeometry,
+    "duct": DuctGeometry,
+}
+
+#: former name of the geometry schema's base, kept for imports
+GeometryConfig = GeometryBase
 
 
 class WallConfig(_Strict):
@@ -151,6 +189,14 @@ class WallsConfig(_Strict):
         return both, both
 
 
+#: default initial velocity by geometry kind (registered kinds add theirs)
+DEFAULT_INITIAL: dict[str, ProfileValue] = {
+    "channel": "1 - x**2",
+    "duct": "1 - x**2 - y**2",
+    "pipe": "1 - r**2",
+}
+
+
 class InitialConfig(_Strict):
     velocity: ProfileValue | None = Field(
         None,
@@ -159,9 +205,10 @@ class InitialConfig(_Strict):
     )
 
     def resolved(self, kind: str) -> ProfileValue:
+        """The initial velocity, or the kind's default profile."""
         if self.velocity is not None:
             return self.velocity
-        return {"channel": "1 - x**2", "duct": "1 - x**2 - y**2", "pipe": "1 - r**2"}[kind]
+        return DEFAULT_INITIAL[kind]
 
 
 class RunConfig(_Strict):
@@ -194,40 +241,11 @@ class Config(_Strict):
 
     material: MaterialConfig = MaterialConfig()
     forcing: ForcingConfig = ForcingConfig()
-    geometry: GeometryConfig = GeometryConfig()
+    geometry: SerializeAsAny[GeometryBase] = ChannelGeometry()
     walls: WallsConfig = WallsConfig()
     initial: InitialConfig = InitialConfig()
     run: RunConfig = RunConfig()
     output: OutputConfig = OutputConfig()
-
-    @model_validator(mode="after")
-    def _duct_only(self) -> Config:
-        duct = self.geometry.kind == "duct"
-        if not duct and (self.run.tolerance is not None or self.run.max_iter is not None):
-            key = "tolerance" if self.run.tolerance is not None else "max_iter"
-            raise _KeyedError(
-                f"run.{key}", "only for geometry.kind = 'duct' (the channel's steps are exact)"
-            )
-        if duct and self.run.method != "grid":
-            raise _KeyedError("run.method", "a duct is solved with method = 'grid' only")
-        if duct and self.walls.type == "periodic":
-            raise _KeyedError(
-                "walls.type",
-                "a duct wall is 'free' or 'frictional'; periodic rectangle edges are "
-                "geometry.periodic = [in_x, in_y]",
-            )
-        if duct and (self.walls.left is not None or self.walls.right is not None):
-            raise _KeyedError("walls", "a duct has one wall: give type/friction/velocity")
-        if self.geometry.kind == "pipe":
-            if self.run.method != "grid":
-                raise _KeyedError("run.method", "a pipe is solved with method = 'grid' only")
-            if self.walls.type == "periodic":
-                raise _KeyedError("walls.type", "a pipe wall is 'free' or 'frictional'")
-            if self.walls.left is not None or self.walls.right is not None:
-                raise _KeyedError(
-                    "walls", "a pipe has one wall, at r = radius: give type/friction/velocity"
-                )
-        return self
 
 
 def _allowed_keys(model: type[BaseModel], loc: tuple) -> list[str]:
@@ -247,20 +265,31 @@ def _allowed_keys(model: type[BaseModel], loc: tuple) -> list[str]:
     return sorted(current.model_fields) if current is not None else []
 
 
-def _config_error(exc: ValidationError) -> ConfigError:
+def _config_error(exc: ValidationError, model: type[BaseModel], prefix: tuple = ()) -> ConfigError:
     err = exc.errors()[0]
+    ctx = err.get("ctx", {})
+    keyed = ctx.get("error")
+    if isinstance(keyed, _KeyedError):
+        return ConfigError(keyed.key, str(keyed))
     loc = tuple(
         p
         for p in err["loc"]
         if not (isinstance(p, str) and p.startswith(("function-", "literal")))
     )
-    key = ".".join(str(p) for p in loc)
+    key = ".".join(str(p) for p in (*prefix, *loc))
     kind = err["type"]
     if kind == "extra_forbidden":
-        allowed = _allowed_keys(Config, loc)
+        allowed = _allowed_keys(model, loc)
+        if prefix == ("geometry",):
+            owners = [k for k, schema in GEOMETRIES.items() if loc[-1] in schema.model_fields]
+            if owners:
+                this = model.model_fields["kind"].default
+                keys = ", ".join(k for k in model.model_fields if k != "kind")
+                return ConfigError(key, f"not used by kind = {this!r} (its keys: {keys}; "
+                                   f"{loc[-1]!r} is a key of kind {' or '.join(map(repr, owners))})")  # fmt: skip
         return ConfigError(key, f"unknown key; allowed keys here: {', '.join(allowed)}")
     if kind == "literal_error":
-        expected = err.get("ctx", {}).get("expected", "")
+        expected = ctx.get("expected", "")
         return ConfigError(key, f"must be one of {expected}, got {err.get('input')!r}")
     msg = err["msg"]
     if msg.startswith("Value error, "):
@@ -268,16 +297,42 @@ def _config_error(exc: ValidationError) -> ConfigError:
     return ConfigError(key, f"{msg} (got {err.get('input')!r})")
 
 
+#: cross-table checks by kind (``check(config)`` raises ConfigError); the registry fills it
+CHECKS: dict[str, Any] = {}
+
+
 def parse_config(data: dict[str, Any]) -> Config:
-    """Validate a config dict (as read from TOML); raises :class:`ConfigError`."""
+    """Validate a config dict (as read from TOML); raises :class:`ConfigError`.
+
+    The ``[geometry]`` table is validated first, by the schema of its ``kind``; then the whole
+    config; then the kind's cross-table checks (:data:`CHECKS`).
+    """
+    if not isinstance(data, dict):
+        raise ConfigError("CONFIG", f"must be a table of tables, got {type(data).__name__}")
+    data = dict(data)
+    geometry = data.get("geometry", {})
+    if isinstance(geometry, dict):
+        kind = geometry.get("kind", "channel")
+        schema = GEOMETRIES.get(kind) if isinstance(kind, str) else None
+        if schema is None:
+            raise ConfigError(
+                "geometry.kind", f"must be one of {', '.join(map(repr, GEOMETRIES))}, got {kind!r}"
+            )
+        try:
+            data["geometry"] = schema.model_validate(geometry)
+        except ValidationError as exc:
+            raise _config_error(exc, schema, ("geometry",)) from None
     try:
-        return Config.model_validate(data)
+        config = Config.model_validate(data)
     except ValidationError as exc:
-        ctx = exc.errors()[0].get("ctx", {})
-        keyed = ctx.get("error")
-        if isinstance(keyed, _KeyedError):
-            raise ConfigError(keyed.key, str(keyed)) from None
-        raise _config_error(exc) from None
+        raise _config_error(exc, Config) from None
+    check = CHECKS.get(config.geometry.kind)
+    if check is not None:
+        try:
+            check(config)
+        except _KeyedError as exc:
+            raise ConfigError(exc.key, str(exc)) from None
+    return config
 
 
 def load_config(path: str | Path) -> Config:
@@ -304,26 +359,4 @@ def load_config(path: str | Path) -> Config:
 
 def config_to_toml(config: Config) -> str:
     """Serialise a config as TOML (stored in outputs for provenance and resuming)."""
-    lines: list[str] = []
-
-    def value(v: Any) -> str:
-        if isinstance(v, bool):
-            return "true" if v else "false"
-        if isinstance(v, str):
-            return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
-        if isinstance(v, list | tuple):
-            return "[" + ", ".join(value(i) for i in v) + "]"
-        return repr(v)
-
-    def table(name: str, model: BaseModel) -> None:
-        scalars = {k: v for k, v in model if not isinstance(v, BaseModel) and v is not None}
-        lines.append(f"[{name}]")
-        lines.extend(f"{k} = {value(v)}" for k, v in scalars.items())
-        lines.append("")
-        for k, v in model:
-            if isinstance(v, BaseModel):
-                table(f"{name}.{k}", v)
-
-    for section, model in config:
-        table(section, model)
-    return "\n".join(lines)
+    return toml_dumps(config.model_dump())

@@ -19,8 +19,8 @@ from typing import Any
 import numpy as np
 import xarray as xr
 
-from davinci_fluids.simulation.results import PLUG_COLUMNS
-from davinci_fluids.simulation.results_duct import PLUG_COLUMNS_2D
+from davinci_fluids.analysis.channel_records import PLUG_COLUMNS
+from davinci_fluids.analysis.section_records import PLUG_COLUMNS_2D
 
 
 def atomic_write(path: Path, write: Callable[[Path], None]) -> None:
@@ -55,7 +55,9 @@ def write_netcdf(ds: xr.Dataset, path: Path) -> None:
 
 def plug_table_csv(ds: xr.Dataset) -> str:
     """The plug records as CSV text, one row per plug per saved time."""
-    names = PLUG_COLUMNS_2D if ds.attrs.get("method") == "duct" else PLUG_COLUMNS
+    # the columns of the run's dimension: a 2D run's table has areas, a 1D run's edges
+    columns = PLUG_COLUMNS_2D if "plug_area" in ds else PLUG_COLUMNS
+    names = [c for c in columns if f"plug_{c}" in ds]  # a model without plugs has none
     buf = io.StringIO()
     writer = csv.writer(buf, lineterminator="\n")
     writer.writerow(names)
@@ -84,18 +86,10 @@ def write_outputs(
     written.append(out / "plugs.csv")
     atomic_write_text(out / "summary.json", json.dumps(summary, indent=2, allow_nan=False) + "\n")
     written.append(out / "summary.json")
-    if figures and ds.attrs.get("method") == "duct":
-        from davinci_fluids.plotting.duct import plot_plug_growth_2d, plot_velocity_maps
+    if figures:
+        from davinci_fluids.plotting import figure_files
 
-        atomic_write(out / "velocity_maps.png", lambda p: plot_velocity_maps(ds, p))
-        atomic_write(
-            out / "plug_growth.png", lambda p: plot_plug_growth_2d(ds, summary["plugs"], p)
-        )
-        written += [out / "velocity_maps.png", out / "plug_growth.png"]
-    elif figures:
-        from davinci_fluids.plotting.channel import plot_growth, plot_profiles
-
-        atomic_write(out / "profiles.png", lambda p: plot_profiles(ds, p))
-        atomic_write(out / "plug_growth.png", lambda p: plot_growth(ds, summary["plugs"], p))
-        written += [out / "profiles.png", out / "plug_growth.png"]
+        for name, draw in figure_files(ds, summary["plugs"]).items():
+            atomic_write(out / name, draw)
+            written.append(out / name)
     return written

@@ -75,6 +75,14 @@ class DaVinciMaterial:
                     strictly=prof is self.density,
                 )
 
+    def to_config(self) -> dict[str, object]:
+        """The ``[material]`` table of these parameters."""
+        return {
+            "density": self.density.to_config(),  # type: ignore[union-attr]
+            "friction": self.friction,
+            "normal_stress": self.normal_stress.to_config(),  # type: ignore[union-attr]
+        }
+
     def _coords(self, x, y) -> dict[str, np.ndarray]:
         return _named(self.coordinates, x, y)
 
@@ -128,6 +136,11 @@ class Forcing:
         if self.body_force is not None:
             bf = as_profile(self.body_force, (*self.coordinates, "t"), "forcing.body_force")
             object.__setattr__(self, "body_force", None if bf.is_constant and bf.spec == 0 else bf)
+
+    def to_config(self) -> dict[str, object]:
+        """The ``[forcing]`` table."""
+        body = 0.0 if self.body_force is None else self.body_force.to_config()  # type: ignore[union-attr]
+        return {"gravity": self.gravity, "body_force": body}
 
     def body_force_at(self, x: np.ndarray, t: float, y: np.ndarray | None = None) -> np.ndarray:
         """f(x, t) (duct: f(x, y, t)) [N m⁻³]; zeros without a body force."""

@@ -1,1 +1,71 @@
-"""plotting."""
+"""Figures from a run's Dataset, chosen by the data's dimension.
+
+- :func:`plot_velocity`: profiles with plugs shaded (1D) or maps with plug outlines (2D);
+- :func:`plot_plug_growth`: plug size against time with the fitted and analytic laws;
+- :func:`figure_files`: the files a run writes (``profiles.png`` or ``velocity_maps.png``,
+  and ``plug_growth.png``).
+
+Every function takes ``ax=`` and returns the :class:`~matplotlib.figure.Figure`; none sets a
+matplotlib backend (figures are built without pyplot), so a notebook's inline backend keeps
+working.  In a notebook, ``plot_velocity(ds)`` returns a figure that displays itself.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import xarray as xr
+from matplotlib.figure import Figure
+
+from davinci_fluids.plotting.maps import plot_plug_growth_2d, plot_velocity_maps
+from davinci_fluids.plotting.profiles import plot_growth, plot_profiles
+
+
+def spatial_dims(ds: xr.Dataset) -> int:
+    """Number of spatial dimensions of the run's ``velocity`` (time excluded)."""
+    return ds.velocity.ndim - 1
+
+
+def plot_velocity(ds: xr.Dataset, path: str | Path | None = None, *, ax: Any = None) -> Figure:
+    """Profiles (1D) or maps (2D) of the velocity with the plugs marked."""
+    draw = {1: plot_profiles, 2: plot_velocity_maps}.get(spatial_dims(ds))
+    if draw is None:
+        raise ValueError(f"no velocity figure for {spatial_dims(ds)}D data yet")
+    return draw(ds, path, ax=ax)
+
+
+def plot_plug_growth(
+    ds: xr.Dataset, fits: list[dict], path: str | Path | None = None, *, ax: Any = None
+) -> Figure:
+    """Plug size against time (half-width or width in 1D, equivalent radius in 2D)."""
+    draw = {1: plot_growth, 2: plot_plug_growth_2d}.get(spatial_dims(ds))
+    if draw is None:
+        raise ValueError(f"no plug-growth figure for {spatial_dims(ds)}D data yet")
+    return draw(ds, fits, path, ax=ax)
+
+
+def figure_files(ds: xr.Dataset, fits: list[dict]) -> dict[str, Callable[[Path], Figure]]:
+    """File name → drawing function (taking the path) of every figure a run writes."""
+    if "velocity" not in ds or "plug_time" not in ds:
+        return {}  # these figures show a flow and its plugs
+    velocity = {1: "profiles.png", 2: "velocity_maps.png"}.get(spatial_dims(ds))
+    if velocity is None:
+        return {}
+    return {
+        velocity: lambda p: plot_velocity(ds, p),
+        "plug_growth.png": lambda p: plot_plug_growth(ds, fits, p),
+    }
+
+
+__all__ = [
+    "figure_files",
+    "plot_growth",
+    "plot_plug_growth",
+    "plot_plug_growth_2d",
+    "plot_profiles",
+    "plot_velocity",
+    "plot_velocity_maps",
+    "spatial_dims",
+]

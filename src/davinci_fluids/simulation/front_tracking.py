@@ -8,11 +8,14 @@ from typing import Any
 import numpy as np
 import xarray as xr
 
-from davinci_fluids.geometry.channel import Channel
+from davinci_fluids._version import __version__
+from davinci_fluids.analysis.budgets import BUDGET_VARIABLES
+from davinci_fluids.analysis.channel_records import add_psi_speeds, channel_plug_variables
+from davinci_fluids.domains.channel import Channel
 from davinci_fluids.model.material import DaVinciMaterial, Forcing
 from davinci_fluids.model.profiles import Profile, ProfileSpec, as_profile
-from davinci_fluids.simulation.results import add_psi_speeds, assemble
-from davinci_fluids.simulation.simulation import snapshot_times
+from davinci_fluids.simulation.schedules import snapshot_times
+from davinci_fluids.simulation.trackers import events_attribute
 
 
 class FrontTrackingSimulation:
@@ -102,8 +105,30 @@ class FrontTrackingSimulation:
             "event_tolerance": self.event_tolerance,
             **self.provenance,
         }
-        return assemble(
-            times=np.asarray(sol.times, dtype=float), x=ch.centers, dx=ch.dx, velocity=velocity,
-            plug_map=np.asarray(sol.plug_id, dtype=np.int32), rows=rows, events=events,
-            periodic=ch.periodic, budgets=budgets, friction_stress=None, attrs=attrs,
+        times = np.asarray(sol.times, dtype=float)
+        coords = {
+            "time": ("time", times, {"units": "s", "long_name": "time"}),
+            "x": ("x", ch.centers, {"units": "m", "long_name": ch.grid.axis_long_name(0)}),
+        }
+        data = {
+            "velocity": (
+                ("time", "x"),
+                velocity,
+                {"units": "m s-1", "long_name": "velocity along z"},
+            ),
+        }
+        data.update(
+            channel_plug_variables(
+                x=ch.centers, dx=ch.dx, velocity=velocity,
+                plug_map=np.asarray(sol.plug_id, dtype=np.int32), rows=rows, periodic=ch.periodic,
+            )
         )  # fmt: skip
+        for name, values in budgets.items():
+            long_name, units = BUDGET_VARIABLES[name]
+            data[name] = ("time", values, {"units": units, "long_name": long_name})
+        ds = xr.Dataset(data, coords=coords)
+        ds.attrs.update(attrs)
+        ds.attrs["events"] = events_attribute(events)
+        ds.attrs["package"] = "davinci-fluids"
+        ds.attrs["version"] = __version__
+        return ds

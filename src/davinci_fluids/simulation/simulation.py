@@ -1,147 +1,66 @@
-"""The time loop: steps a solver, schedules snapshots and checkpoints, shows progress.
+"""The time loop: steps a stepper, drives trackers on their schedules, writes checkpoints.
 
-The loop knows neither the physics nor the discretisation.  It asks a stepper for
-``step(velocity, t, dt)`` and keeps what the analysis needs at snapshot times; plug detection,
-ψ and fits are computed afterwards from the snapshots (:mod:`davinci_fluids.simulation.results`),
-so a resumed run reproduces an uninterrupted one exactly.
+The loop knows neither the physics nor the discretisation: it is typed on the
+:class:`~davinci_fluids.solvers.base.Stepper` protocol and imports no concrete solver.  It asks
+the stepper for ``step(state, t, dt)``, hands each step to the trackers, and at the end asks
+the one Dataset assembler (:func:`davinci_fluids.simulation.dataset.assemble_dataset`) for the
+result.  Diagnostics that need the whole history (plugs, ψ, fits) are computed from the
+snapshots afterwards, so a resumed run reproduces an uninterrupted one exactly.
 """
 
 from __future__ import annotations
 
-import math
 import os
-import pickle
 import signal
 import sys
 from collections.abc import Sequence
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+import xarray as xr
 from tqdm.auto import tqdm
 
-from davinci_fluids.analysis.budgets import Budget
 from davinci_fluids.errors import ConfigError, SimulationError
-from davinci_fluids.model.profiles import Profile, ProfileSpec
-from davinci_fluids.solvers.channel_grid import ChannelGridSolver
-from davinci_fluids.solvers.duct import DuctSolver
+from davinci_fluids.fields import State, all_finite, copy_state
+from davinci_fluids.simulation.checkpoint import (
+    CHECKPOINT_NAME,
+    LoopState,
+    load_checkpoint,
+    write_checkpoint,
+)
+from davinci_fluids.simulation.dataset import assemble_dataset
+from davinci_fluids.simulation.schedules import (
+    IterationInterval,
+    snapshot_times,
+    step_plan,
+)
+from davinci_fluids.simulation.trackers import StepContext, Tracker, default_trackers
+from davinci_fluids.solvers.base import Stepper
 
-CHECKPOINT_NAME = "checkpoint.pkl"
-
-
-def snapshot_times(t_end: float, snapshots: int | Sequence[float]) -> np.ndarray:
-    """Output times: ``snapshots`` evenly spaced values from 0 to t_end, or the given list.
-
-    A list is sorted, must lie in (0, t_end], and always gets t = 0 and t_end added.
-    """
-    if not (np.isfinite(t_end) and t_end > 0):
-        raise ConfigError("run.t_end", f"must be a finite number > 0, got {t_end}")
-    if isinstance(snapshots, int | np.integer):
-        if snapshots < 2:
-            raise ConfigError("run.snapshots", f"must be >= 2 (t = 0 and t_end), got {snapshots}")
-        return np.linspace(0.0, t_end, int(snapshots))
-    times = np.asarray(list(snapshots), dtype=float)
-    if (
-        times.size == 0
-        or not np.all(np.isfinite(times))
-        or np.any(times < 0)
-        or np.any(times > t_end)
-    ):
-        raise ConfigError("run.snapshots", f"times must be finite and within [0, t_end = {t_end}]")
-    return np.unique(np.concatenate(([0.0], times, [t_end])))
+#: diagnostics trackers by name that a stepper may ask for (``stepper.diagnostics``); filled
+#: by :mod:`davinci_fluids.analysis.trackers` and by extensions (see docs/developer.md)
+DIAGNOSTICS: dict[str, Any] = {}
 
 
-def step_plan(times: np.ndarray, dt: float) -> list[tuple[int, float]]:
-    """For each snapshot interval, (number of steps, step size): equal steps of at most dt.
-
-    Landing exactly on every snapshot time keeps output times exact and makes the sequence of
-    steps a pure function of the configuration (needed for bitwise-equal resumed runs).
-    """
-    if not (np.isfinite(dt) and dt > 0):
-        raise ConfigError("run.dt", f"must be a finite number > 0, got {dt}")
-    plan = []
-    for t0, t1 in zip(times[:-1], times[1:], strict=True):
-        steps = max(1, math.ceil((t1 - t0) / dt * (1 - 1e-12)))
-        plan.append((steps, (t1 - t0) / steps))
-    return plan
-
-
-@dataclass
-class Snapshots:
-    """What the loop keeps at each output time."""
-
-    time: list[float] = field(default_factory=list)
-    velocity: list[np.ndarray] = field(default_factory=list)
-    #: friction impulse per area on faces during the last step, and that step's size
-    flux: list[np.ndarray] = field(default_factory=list)
-    step_dt: list[float] = field(default_factory=list)
-    forcing_impulse: list[np.ndarray] = field(default_factory=list)
-    budget: list[dict[str, float]] = field(default_factory=list)
-
-    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """(time, velocity, flux, step_dt, forcing_impulse) stacked over the snapshots."""
-        return (np.array(self.time), np.array(self.velocity), np.array(self.flux),
-                np.array(self.step_dt), np.array(self.forcing_impulse))  # fmt: skip
-
-    def append(self, t, velocity, flux, step_dt, impulse, budget: Budget) -> None:
-        self.time.append(float(t))
-        self.velocity.append(velocity.copy())
-        self.flux.append(flux.copy())
-        self.step_dt.append(float(step_dt))
-        self.forcing_impulse.append(impulse.copy())
-        self.budget.append(budget.as_dict())
-
-
-@dataclass
-class LoopState:
-    """Everything needed to continue a run: written to checkpoints."""
-
-    interval: int
-    step_in_interval: int
-    t: float
-    velocity: np.ndarray
-    budget: Budget
-    initial_budget: Budget
-    snapshots: Snapshots
-    steps_done: int = 0
-    status: str = "running"
-    #: (t, relative gap, iterations, absolute gap, polished) of every certified step (duct
-    #: solver; empty otherwise)
-    step_log: list[tuple[float, float, int, float, int]] = field(default_factory=list)
-    #: the stepper's own state between steps (the duct's warm-start dual), for resuming
-    solver_state: Any = None
-
-
-def _atomic_pickle(obj: Any, path: Path) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "wb") as fh:
-        pickle.dump(obj, fh, protocol=pickle.HIGHEST_PROTOCOL)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
-
-
-def load_checkpoint(directory: str | os.PathLike) -> LoopState:
-    """Read the checkpoint a run left in ``directory``."""
-    path = Path(directory) / CHECKPOINT_NAME
-    if not path.exists():
-        raise ConfigError("--resume", f"no checkpoint ({CHECKPOINT_NAME}) in {directory}")
-    with open(path, "rb") as fh:
-        return pickle.load(fh)
+def register_diagnostic(name: str, factory: Any) -> None:
+    """Make ``factory(stepper) -> Tracker | None`` available to steppers that list ``name``
+    in their ``diagnostics``."""
+    DIAGNOSTICS[name] = factory
 
 
 class Simulation:
-    """Time integration of a channel or duct flow, returning an :class:`xarray.Dataset`.
+    """Time integration of a stepper, returning an :class:`xarray.Dataset`.
 
     Parameters
     ----------
     solver
-        A stepper: :class:`ChannelGridSolver` or
-        :class:`~davinci_fluids.solvers.duct.DuctSolver`.
+        Any :class:`~davinci_fluids.solvers.base.Stepper` (the channel, pipe and duct solvers,
+        a :class:`~davinci_fluids.solvers.base.SplitStepper`, or one of your own).
     initial_velocity
-        v(x, 0) (duct: v(x, y, 0)) [m s⁻¹]: a number, an expression, a callable or an array
-        of cell values.
+        The state at t = 0, as the stepper's ``initial_velocity`` takes it: for the flows
+        here v(x, 0) (duct: v(x, y, 0)) [m s⁻¹], a number, an expression, a callable or an
+        array of cell values.
     t_end
         Final time [s], > 0.
     dt
@@ -156,13 +75,17 @@ class Simulation:
     progress
         Show a progress bar: None = only on a terminal and only after 1.5 s.
     provenance
-        Extra attributes (config, version) written into the Dataset.
+        Extra attributes (config, version) written into the Dataset.  Without a ``config``,
+        the config is rebuilt from the objects (:meth:`parameters`), so a Dataset made from
+        Python carries the same provenance as one made from a config file.
+    trackers
+        Extra trackers, run after the default ones and the stepper's diagnostics.
     """
 
     def __init__(
         self,
-        solver: ChannelGridSolver | DuctSolver,
-        initial_velocity: ProfileSpec | Profile | np.ndarray,
+        solver: Stepper,
+        initial_velocity: Any,
         *,
         t_end: float,
         dt: float,
@@ -171,53 +94,80 @@ class Simulation:
         checkpoint_every: int = 500,
         progress: bool | None = None,
         provenance: dict[str, Any] | None = None,
+        trackers: Sequence[Tracker] = (),
     ) -> None:
         self.solver = solver
         self.times = snapshot_times(t_end, snapshots)
         self.plan = step_plan(self.times, dt)
         self.dt = float(dt)
         self.t_end = float(t_end)
-        v0 = solver.initial_velocity(initial_velocity)
-        self.initial = v0
+        self.snapshots = snapshots
+        self.initial_spec = initial_velocity
+        self.initial = solver.initial_velocity(initial_velocity)
         self.checkpoint_dir = Path(checkpoint_dir) if checkpoint_dir is not None else None
         if int(checkpoint_every) < 1:
             raise ConfigError("run.checkpoint_every", f"must be >= 1, got {checkpoint_every}")
         self.checkpoint_every = int(checkpoint_every)
+        self.checkpoint_schedule = IterationInterval(self.checkpoint_every)
         self.progress = progress
         self.provenance = dict(provenance or {})
+        self.trackers: list[Tracker] = default_trackers()
+        for name in getattr(solver, "diagnostics", ()):
+            if name not in DIAGNOSTICS:
+                raise ValueError(f"unknown diagnostic {name!r}; registered: {sorted(DIAGNOSTICS)}")
+            tracker = DIAGNOSTICS[name](solver)
+            if tracker is not None:
+                self.trackers.append(tracker)
+        self.trackers += list(trackers)
+        names = [t.name for t in self.trackers]
+        if len(set(names)) != len(names):
+            raise ValueError(f"tracker names must be unique, got {names}")
         self.state: LoopState | None = None
+
+    # --- provenance ----------------------------------------------------------------------
+    def parameters(self) -> dict[str, Any]:
+        """The run as config tables, from the objects (stepper's ``describe`` and the run
+        settings): what ``parameters`` and, without a given config, ``config`` hold."""
+        describe = getattr(self.solver, "describe", None)
+        tables: dict[str, Any] = dict(describe()) if describe is not None else {}
+        spec = self.initial_spec
+        if isinstance(spec, int | float | str) and not isinstance(spec, bool):
+            tables["initial"] = {"velocity": spec}
+        else:
+            tables["initial"] = {"velocity": f"<{type(spec).__name__} given from Python>"}
+        run = {"t_end": self.t_end, "dt": self.dt, "checkpoint_every": self.checkpoint_every}
+        snaps = self.snapshots
+        run["snapshots"] = (
+            int(snaps) if isinstance(snaps, int | np.integer) else [float(t) for t in snaps]
+        )
+        tables.setdefault("run", {}).update(run)
+        return tables
 
     # --- the loop -------------------------------------------------------------------------
     def _fresh_state(self) -> LoopState:
-        mass = self.solver.mass
-        budget = Budget.initial(self.initial, mass)
-        snaps = Snapshots()
-        snaps.append(0.0, self.initial, self.solver.blank_flux(), np.nan,
-                     np.zeros_like(self.initial), budget)  # fmt: skip
-        return LoopState(0, 0, 0.0, self.initial.copy(), budget, Budget(**budget.as_dict()), snaps)
+        state = LoopState(0, 0, 0.0, copy_state(self.initial))
+        for tracker in self.trackers:
+            state.records[tracker.name] = tracker.initialize(self, state)
+        return state
 
     def _checkpoint(self, state: LoopState) -> None:
         if self.checkpoint_dir is not None:
             state.solver_state = self.solver.get_state()
-            self.checkpoint_dir.mkdir(parents=True, exist_ok=True)
-            _atomic_pickle(state, self.checkpoint_dir / CHECKPOINT_NAME)
+            write_checkpoint(state, self.checkpoint_dir)
 
-    def run(self, resume: LoopState | None = None) -> Any:
+    def run(self, resume: LoopState | None = None) -> xr.Dataset:
         """Integrate to t_end (or until interrupted) and return the results Dataset.
 
         Ctrl-C stops the loop cleanly: the Dataset then holds the snapshots so far, its
         ``status`` attribute says ``"interrupted"``, and a checkpoint allows resuming.  A
         non-finite state stops with :class:`SimulationError` after the last good snapshot has
-        been kept in ``self.state`` (the CLI writes it out).
+        been kept in ``self.state`` (:meth:`dataset` then assembles it).
         """
-        from davinci_fluids.simulation.results import build_dataset
-
         state = resume if resume is not None else self._fresh_state()
         if resume is not None:
             self.solver.set_state(resume.solver_state)
         self.state = state
         total = sum(steps for steps, _ in self.plan)
-        solver = self.solver
         bar = tqdm(
             total=total, initial=state.steps_done, unit="step", disable=self._bar_disabled(),
             delay=1.5, desc="davinci", leave=False, file=sys.stderr,
@@ -225,56 +175,65 @@ class Simulation:
         stop = _StopRequest()
         try:
             while state.interval < len(self.plan) and not stop.requested:
-                steps, dt = self.plan[state.interval]
-                interval = state.interval
-                while state.interval == interval and not stop.requested:
-                    before = state.velocity
-                    try:
-                        result = solver.step(before, state.t, dt)
-                    except ConfigError as exc:  # e.g. a forcing expression that blows up
-                        state.status = f"failed at t = {state.t:.6g}: {exc}"
-                        raise SimulationError(
-                            f"{exc} (in the step from t = {state.t:.6g}); the last good snapshot is kept"
-                        ) from None
-                    except SimulationError as exc:  # e.g. a gap that cannot be certified
-                        state.status = f"failed at t = {state.t:.6g}: {exc}"
-                        raise SimulationError(f"{exc}; the last good snapshot is kept") from None
-                    if not np.all(np.isfinite(result.velocity)):
-                        state.status = f"failed at t = {state.t:.6g}: non-finite velocity"
-                        raise SimulationError(
-                            f"non-finite velocity after the step from t = {state.t:.6g} "
-                            f"(dt = {dt:.3g}); the last good snapshot is kept"
-                        )
-                    solver.update_budget(state.budget, before, result, state.t + dt)
-                    state.velocity = result.velocity
-                    state.step_in_interval += 1
-                    state.steps_done += 1
-                    # t from the plan, not by accumulation, so snapshot times are exact
-                    state.t = float(self.times[state.interval]) + state.step_in_interval * dt
-                    bar.update(1)
-                    if state.step_in_interval == steps:
-                        state.t = float(self.times[state.interval + 1])
-                    if hasattr(result, "gap"):  # a certified (iterative) step: keep its gap
-                        state.step_log.append(
-                            (state.t, result.gap, result.iterations, result.gap_abs,
-                             int(result.polished))
-                        )  # fmt: skip
-                    if state.step_in_interval == steps:
-                        state.snapshots.append(
-                            state.t, state.velocity, result.flux, dt, result.forcing_impulse,
-                            state.budget,
-                        )  # fmt: skip
-                        state.interval += 1
-                        state.step_in_interval = 0
-                        self._checkpoint(state)
-                    elif state.steps_done % self.checkpoint_every == 0:
-                        self._checkpoint(state)
+                self._step(state, bar)
             state.status = "interrupted" if stop.requested else "complete"
             self._checkpoint(state)
         finally:
             bar.close()
             stop.restore()
-        return build_dataset(self, state)
+        return self.dataset()
+
+    def _step(self, state: LoopState, bar) -> None:
+        """Take the next step of the plan and hand it to the trackers."""
+        steps, dt = self.plan[state.interval]
+        before = state.velocity
+        try:
+            report = self.solver.step(before, state.t, dt)
+        except ConfigError as exc:  # e.g. a forcing expression that blows up
+            state.status = f"failed at t = {state.t:.6g}: {exc}"
+            raise SimulationError(
+                f"{exc} (in the step from t = {state.t:.6g}); the last good snapshot is kept"
+            ) from None
+        except SimulationError as exc:  # e.g. a gap that cannot be certified
+            state.status = f"failed at t = {state.t:.6g}: {exc}"
+            raise SimulationError(f"{exc}; the last good snapshot is kept") from None
+        if not all_finite(report.velocity):
+            state.status = f"failed at t = {state.t:.6g}: non-finite velocity"
+            raise SimulationError(
+                f"non-finite velocity after the step from t = {state.t:.6g} "
+                f"(dt = {dt:.3g}); the last good snapshot is kept"
+            )
+        state.step_in_interval += 1
+        state.steps_done += 1
+        at_snapshot = state.step_in_interval == steps
+        # t from the plan, not by accumulation, so snapshot times are exact
+        if at_snapshot:
+            t_new = float(self.times[state.interval + 1])
+        else:
+            t_new = float(self.times[state.interval]) + state.step_in_interval * dt
+        context = StepContext(before, report, t_new, dt, state.t, state.steps_done, at_snapshot)
+        for tracker in self.trackers:
+            if tracker.schedule(
+                steps_done=state.steps_done, t=t_new, dt=dt, at_snapshot=at_snapshot
+            ):
+                tracker.handle(self, state, context, state.records[tracker.name])
+        state.velocity = report.velocity
+        state.t = t_new
+        bar.update(1)
+        if at_snapshot:
+            state.interval += 1
+            state.step_in_interval = 0
+            self._checkpoint(state)
+        elif self.checkpoint_schedule(
+            steps_done=state.steps_done, t=t_new, dt=dt, at_snapshot=False
+        ):
+            self._checkpoint(state)
+
+    def dataset(self) -> xr.Dataset:
+        """The Dataset of the run so far (the snapshots kept up to now)."""
+        if self.state is None:
+            raise RuntimeError("the simulation has not run")
+        return assemble_dataset(self, self.state)
 
     def _bar_disabled(self) -> bool | None:
         if self.progress is None:
@@ -306,3 +265,16 @@ class _StopRequest:
     def restore(self) -> None:
         for sig, handler in self._previous.items():
             signal.signal(sig, handler)
+
+
+__all__ = [
+    "CHECKPOINT_NAME",
+    "DIAGNOSTICS",
+    "LoopState",
+    "Simulation",
+    "State",
+    "load_checkpoint",
+    "register_diagnostic",
+    "snapshot_times",
+    "step_plan",
+]

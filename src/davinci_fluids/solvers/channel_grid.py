@@ -25,15 +25,24 @@ plug forces as boundary integrals (FrictionForce) and exact discrete budgets.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
+from davinci_fluids.analysis.budgets import Budget, BudgetIncrement, channel_increment
+from davinci_fluids.domains.channel import Channel
 from davinci_fluids.errors import ConfigError
-from davinci_fluids.geometry.channel import Channel
+from davinci_fluids.fields import FieldSpec
+from davinci_fluids.grids import Grid, RadialGrid
 from davinci_fluids.model.material import DaVinciMaterial, Forcing
 from davinci_fluids.model.profiles import as_profile
 from davinci_fluids.prox import tv1d
+from davinci_fluids.solvers.base import Certificate, Term
+
+#: the metrics a channel-like 1D grid may carry, by the name of the ``geometry`` argument
+METRICS = ("planar", "axisymmetric")
 
 
 @dataclass(frozen=True)
@@ -51,6 +60,24 @@ class StepResult:
     velocity: np.ndarray
     flux: np.ndarray
     forcing_impulse: np.ndarray
+    #: units of the impulses: per unit area of a channel, per unit length of a pipe
+    per: str = "area"
+
+    @property
+    def terms(self) -> Mapping[str, Term]:
+        """The step's impulses by name, with their locations (the stepper protocol)."""
+        units = "Pa s" if self.per == "area" else "N s m-1"
+        return {
+            "flux": Term(self.flux, "faces", units, "friction impulse on faces over the step"),
+            "forcing_impulse": Term(
+                self.forcing_impulse, "cells", units, "impulse of gravity and body force"
+            ),
+        }
+
+    @property
+    def certificate(self) -> Certificate | None:
+        """None: the step is exact (the taut string needs no certificate)."""
+        return None
 
 
 class ChannelGridSolver:
@@ -75,6 +102,11 @@ class ChannelGridSolver:
     """
 
     name = "grid"
+    fields = (FieldSpec("velocity", "m s-1", "velocity along z"),)
+    #: trackers the loop adds for this stepper (:mod:`davinci_fluids.simulation.plug_trackers`)
+    diagnostics = ("plugs",)
+    #: output dimension names: a pipe's r is written as ``x``, as it always was
+    output_axes = ("x",)
 
     def __init__(
         self,
@@ -84,7 +116,7 @@ class ChannelGridSolver:
         *,
         geometry: str = "planar",
     ) -> None:
-        if geometry not in ("planar", "axisymmetric"):
+        if geometry not in METRICS:
             raise ConfigError("geometry", f"must be 'planar' or 'axisymmetric', got {geometry!r}")
         if geometry == "axisymmetric" and (channel.a != 0.0 or channel.periodic):
             raise ConfigError(
@@ -94,19 +126,17 @@ class ChannelGridSolver:
         self.forcing = forcing
         self.channel = channel
         self.geometry = geometry
-        x = channel.centers
-        faces = channel.faces
+        # The metric is the grid's: per unit area of the channel's (y, z) plane; or, for a
+        # round pipe with v = v(r) ẑ, per unit length of pipe, the annulus area of a cell and
+        # the circumference of a face (the TV of a radial function is ∫ γp |∂ᵣv| 2πr dr).
+        grid: Grid = channel.grid if geometry == "planar" else RadialGrid(channel.b, channel.cells)
+        self.grid = grid
+        x = grid.centers(0)
+        faces = grid.faces(0)
         self.x = x
         self.density = material.density_at(x)
-        # Metric factors: per unit area of the channel's (y, z) plane; or, for a round pipe with
-        # v = v(r) ẑ, per unit length of pipe: the annulus area of a cell and the circumference
-        # of a face (the TV of a radial function is ∫ γp |∂ᵣv| 2πr dr).
-        if geometry == "planar":
-            self.cell_measure = channel.widths
-            face_measure = np.ones_like(faces)
-        else:
-            self.cell_measure = np.pi * (faces[1:] ** 2 - faces[:-1] ** 2)
-            face_measure = 2.0 * np.pi * faces
+        self.cell_measure = grid.cell_volumes
+        face_measure = grid.face_areas(0)
         self.mass = self.density * self.cell_measure
         sigma_faces = material.normal_stress_at(faces)
         #: Coulomb capacities on every face (γσ_xx [Pa]; times 2πr for a pipe); the two ends
@@ -143,9 +173,13 @@ class ChannelGridSolver:
             raise ConfigError("initial.velocity", "must be finite at every cell centre")
         return v0
 
+    def blank_terms(self) -> dict[str, np.ndarray]:
+        """The term record of t = 0: no step has acted (NaN fluxes, zero forcing)."""
+        return {"flux": np.full(self.x.size + 1, np.nan), "forcing_impulse": np.zeros(self.x.size)}
+
     def blank_flux(self) -> np.ndarray:
         """The face-flux record of t = 0 (no step has acted yet)."""
-        return np.full(self.x.size + 1, np.nan)
+        return self.blank_terms()["flux"]
 
     def get_state(self) -> None:
         """The stepper keeps no state between steps (checkpoints store nothing for it)."""
@@ -154,12 +188,45 @@ class ChannelGridSolver:
     def set_state(self, state) -> None:
         del state
 
-    def update_budget(self, budget, before: np.ndarray, result: StepResult, t_new) -> None:
-        """Accumulate one step into a :class:`~davinci_fluids.analysis.budgets.Budget`."""
-        budget.add_step(
-            before, result.velocity, self.mass, result.forcing_impulse, result.flux,
+    def budget_increment(
+        self, before: np.ndarray, report: StepResult, t_new: float
+    ) -> BudgetIncrement:
+        """The step's budget terms from its face impulses (:func:`channel_increment`)."""
+        return channel_increment(
+            before, report.velocity, self.mass, report.forcing_impulse, report.flux,
             self.wall_velocities(t_new), self.channel.periodic,
         )  # fmt: skip
+
+    def update_budget(self, budget: Budget, before: np.ndarray, result: StepResult, t_new) -> None:
+        """Accumulate one step into a :class:`~davinci_fluids.analysis.budgets.Budget`."""
+        budget.add(result.velocity, self.mass, self.budget_increment(before, result, t_new))
+
+    def describe(self) -> dict[str, Any]:
+        """The model and domain as config tables (provenance of runs built from Python)."""
+        ch = self.channel
+        if self.geometry == "axisymmetric":
+            geometry: dict[str, Any] = {"kind": "pipe", "radius": ch.b, "cells": int(ch.cells)}
+            walls: dict[str, Any] = ch.right.to_config()
+        else:
+            geometry = ch.to_config()
+            walls = {"left": ch.left.to_config(), "right": ch.right.to_config()}
+        return {
+            "material": self.material.to_config(),
+            "forcing": self.forcing.to_config(),
+            "geometry": geometry,
+            "walls": walls,
+            "run": {"method": "grid"},
+        }
+
+    def settings(self) -> dict[str, Any]:
+        """Solver settings for provenance."""
+        out: dict[str, Any] = {
+            "solver": "implicit Euler; exact weighted taut-string TV prox (davinci_fluids.prox.tv1d)",
+            "cells": self.channel.cells,
+        }
+        if self.geometry == "axisymmetric":
+            out["geometry"] = "pipe (exact radial reduction: x is the distance r from the axis)"
+        return out
 
     def forcing_impulse(self, t_new: float, dt: float) -> np.ndarray:
         """Impulse per area of gravity and body force over a step ending at t_new [Pa s]."""
@@ -192,7 +259,7 @@ class ChannelGridSolver:
             u, w, self.mass, dt * self.capacity, (v_left, v_right),
             dt * self.seam_capacity if self.channel.periodic else None,
         )  # fmt: skip
-        return StepResult(u, flux, impulse)
+        return StepResult(u, flux, impulse, "area" if self.geometry == "planar" else "length")
 
 
 def friction_fluxes(

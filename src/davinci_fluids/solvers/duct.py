@@ -26,18 +26,22 @@ integrals (FrictionForce).
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 from scipy import ndimage
 
+from davinci_fluids.analysis.budgets import Budget, BudgetIncrement
+from davinci_fluids.domains.duct import Duct
 from davinci_fluids.errors import ConfigError, SimulationError
-from davinci_fluids.geometry.duct import Duct
+from davinci_fluids.fields import FieldSpec
 from davinci_fluids.model.material import DaVinciMaterial, Forcing
 from davinci_fluids.model.profiles import Profile, ProfileSpec, as_profile
 from davinci_fluids.prox._tv2d_reference import Problem, gap_terms, wall_faces
 from davinci_fluids.prox.tv2d import tv2d
+from davinci_fluids.solvers.base import Certificate, Term
 
 #: smallest relative gap accepted: below ~1e-13 the gap of a double-precision pair is
 #: dominated by rounding of P(u) itself, so the certificate could never be met
@@ -73,6 +77,24 @@ class DuctStepResult:
     gap_abs: float
     iterations: int
     polished: bool
+
+    @property
+    def terms(self) -> Mapping[str, Term]:
+        """The step's impulses by name, with their locations (the stepper protocol)."""
+        return {
+            "flux": Term(self.flux, "cells", "N s m-1", "net friction impulse on each cell"),
+            "forcing_impulse": Term(
+                self.forcing_impulse, "cells", "N s m-1", "impulse of gravity and body force"
+            ),
+            "wall_impulse": Term(self.wall_impulse, "total", "N s m-1", "wall friction impulse"),
+            "wall_work": Term(self.wall_work, "total", "J m-1", "work of the moving wall"),
+            "dissipation": Term(self.dissipation, "total", "J m-1", "Coulomb dissipation"),
+        }
+
+    @property
+    def certificate(self) -> Certificate:
+        """The certified relative duality gap of the step's solve."""
+        return Certificate(self.gap, self.gap_abs, self.iterations, self.polished)
 
 
 def upwind_adjoint(q: np.ndarray) -> np.ndarray:
@@ -117,6 +139,11 @@ class DuctSolver:
     """
 
     name = "duct"
+    fields = (FieldSpec("velocity", "m s-1", "velocity along the duct (z)"),)
+    #: trackers the loop adds for this stepper (:mod:`davinci_fluids.simulation.plug_trackers`)
+    diagnostics = ("plugs",)
+    #: every step carries a certificate (the loop's certificate tracker always writes its log)
+    certified = True
 
     def __init__(
         self,
@@ -146,8 +173,10 @@ class DuctSolver:
         self.tolerance = float(tolerance)
         self.max_iter = int(max_iter)
         self.h = h
+        self.grid = duct.grid
         self.mask = duct.mask
-        self.X, self.Y = np.meshgrid(duct.x_centers, duct.y_centers)
+        coords = self.grid.coordinates()  # arrays in the grid's (y, x) order
+        self.X, self.Y = coords["x"], coords["y"]
         inside = self.mask
         rho = np.ones(inside.shape)
         p = np.zeros(inside.shape)
@@ -176,10 +205,9 @@ class DuctSolver:
         self._dual_dt = 0.0
 
     @property
-    def periodic(self) -> tuple[bool, bool]:
-        """(along axis 0 = y, along axis 1 = x) in tv2d's array order."""
-        px, py = self.duct.periodic
-        return (py, px)
+    def periodic(self) -> tuple[bool, ...]:
+        """Per array axis, in the grid's (y, x) order, as tv2d takes it."""
+        return self.grid.periodic
 
     # --- the loop's interface ------------------------------------------------------------
     def initial_velocity(self, spec: ProfileSpec | Profile | np.ndarray) -> np.ndarray:
@@ -199,9 +227,37 @@ class DuctSolver:
             raise ConfigError("initial.velocity", "must be finite at every cell centre")
         return v0
 
+    def blank_terms(self) -> dict[str, np.ndarray]:
+        """The term record of t = 0: no step has acted (NaN fluxes, zero forcing)."""
+        return {
+            "flux": np.full(self.mask.shape, np.nan),
+            "forcing_impulse": np.zeros(self.mask.shape),
+        }
+
     def blank_flux(self) -> np.ndarray:
         """The flux record of t = 0 (no step has acted yet)."""
-        return np.full(self.mask.shape, np.nan)
+        return self.blank_terms()["flux"]
+
+    def describe(self) -> dict[str, Any]:
+        """The model and domain as config tables (provenance of runs built from Python)."""
+        return {
+            "material": self.material.to_config(),
+            "forcing": self.forcing.to_config(),
+            "geometry": self.duct.to_config(),
+            "walls": self.duct.wall.to_config(),
+            "run": {"method": "grid", "tolerance": self.tolerance, "max_iter": self.max_iter},
+        }
+
+    def settings(self) -> dict[str, Any]:
+        """Solver settings for provenance."""
+        return {
+            "solver": "implicit Euler; certified 2D weighted TV prox (davinci_fluids.prox.tv2d,"
+            " upwind TV, dual FISTA with restart, plug polish)",
+            "cells": list(self.duct.cells),
+            "shape": self.duct.shape,
+            "tolerance": self.tolerance,
+            "max_iter": self.max_iter,
+        }
 
     def forcing_impulse(self, t_new: float, dt: float) -> np.ndarray:
         """Impulse of gravity and body force on each cell over a step ending at t_new."""
@@ -285,15 +341,27 @@ class DuctSolver:
             polished=bool(info.polished),
         )
 
-    def update_budget(self, budget, before: np.ndarray, result: DuctStepResult, t_new) -> None:
+    def budget_increment(
+        self, before: np.ndarray, report: DuctStepResult, t_new: float
+    ) -> BudgetIncrement:
+        """The step's budget terms: wall impulse Σ(−q_wall), wall work V_w·(wall impulse) and
+        Coulomb dissipation ⟨K u − b, q⟩, all from the dual of the step."""
+        del t_new  # the wall work is already in the report
+        after = report.velocity
+        return BudgetIncrement(
+            impulse_forcing=float(np.sum(report.forcing_impulse)),
+            work_forcing=float(np.sum(after * report.forcing_impulse)),
+            impulse_walls=float(report.wall_impulse),
+            work_walls=float(report.wall_work),
+            dissipation_friction=float(report.dissipation),
+            dissipation_numerical=float(0.5 * np.sum(self.mass * (after - before) ** 2)),
+        )
+
+    def update_budget(
+        self, budget: Budget, before: np.ndarray, result: DuctStepResult, t_new
+    ) -> None:
         """Accumulate one step into a :class:`~davinci_fluids.analysis.budgets.Budget`."""
-        del t_new  # the wall work is already in the result
-        budget.add_step_terms(
-            result.velocity, self.mass, result.forcing_impulse,
-            wall_impulse=result.wall_impulse, wall_work=result.wall_work,
-            dissipation=result.dissipation,
-            numerical=float(0.5 * np.sum(self.mass * (result.velocity - before) ** 2)),
-        )  # fmt: skip
+        budget.add(result.velocity, self.mass, self.budget_increment(before, result, t_new))
 
     def _primal_of_dual(self, w, z_tv, q_wall) -> np.ndarray:
         """u(q) = w − M⁻¹Kᵀq, the primal the dual determines (0 outside the section)."""

@@ -1,24 +1,17 @@
-"""Assemble a run's snapshots into an :class:`xarray.Dataset` with plug diagnostics.
-
-The Dataset is the one product of a run, for the Python API and the CLI alike:
-
-- coordinates ``time`` [s], ``x`` [m] (cell centres), ``x_face`` [m];
-- ``velocity``, ``psi``, ``plug_id`` on (time, x); ``friction_stress`` on (time, x_face);
-- budget time series (:data:`davinci_fluids.analysis.budgets.BUDGET_VARIABLES`);
-- the plug table on dimension ``plug_record`` (variables ``plug_<column>``);
-- attributes: the config, package version, solver settings and status.
+"""Plug diagnostics of a 1D run (channel or pipe) from its snapshots: the plug map, the plug
+table with (FrictionForce)/(Accel) and tracked and (PsiNormal) boundary speeds, ψ, the
+friction stress on faces.  Pure functions of arrays: the time loop's plug tracker
+(:mod:`davinci_fluids.simulation.plug_trackers`) and the front-tracking driver both call
+:func:`channel_plug_variables`.
 """
 
 from __future__ import annotations
 
-import json
 from typing import Any
 
 import numpy as np
 import xarray as xr
 
-from davinci_fluids._version import __version__
-from davinci_fluids.analysis.budgets import BUDGET_VARIABLES, BUDGET_VARIABLES_2D
 from davinci_fluids.analysis.plugs import (
     PlugRun,
     PlugTracker,
@@ -30,6 +23,9 @@ from davinci_fluids.analysis.plugs import (
     psi_faces,
     psi_front_speed,
 )
+
+#: how plugs are told apart, written as the Dataset's ``plug_tolerance`` attribute
+PLUG_TOLERANCE_RULE = "2*N*eps*max|u| (rounding bound of the kernel's local sums)"
 
 #: plugs.csv columns, with units
 PLUG_COLUMNS = {
@@ -213,29 +209,25 @@ def records_to_variables(
     return out
 
 
-def assemble(
+def channel_plug_variables(
     *,
-    times: np.ndarray,
     x: np.ndarray,
     dx: float,
     velocity: np.ndarray,
     plug_map: np.ndarray,
     rows: list[dict[str, float]],
-    events: list,
     periodic: bool,
-    budgets: dict[str, np.ndarray] | None,
-    friction_stress: np.ndarray | None,
-    attrs: dict[str, Any],
-    budget_meta: dict[str, tuple[str, str]] = BUDGET_VARIABLES,
-) -> xr.Dataset:
-    """Build the Dataset from arrays (shared by the grid and front-tracking paths)."""
+    friction_stress: np.ndarray | None = None,
+    radial: bool = False,
+) -> dict[str, Any]:
+    """The Dataset variables of 1D plug diagnostics: ``psi``, ``plug_id``, the plug table and
+    (with ``friction_stress``) the stress on faces with its ``x_face`` coordinate.
+
+    ``radial``: a round pipe's radial reduction, whose integrals are per unit length of pipe
+    (plug masses and face forces get those units).
+    """
     psi = np.array([psi_cells(v, dx, periodic=periodic) for v in velocity])
-    coords = {
-        "time": ("time", times, {"units": "s", "long_name": "time"}),
-        "x": ("x", x, {"units": "m", "long_name": "cell centre position"}),
-    }
-    data = {
-        "velocity": (("time", "x"), velocity, {"units": "m s-1", "long_name": "velocity along z"}),
+    out: dict[str, Any] = {
         "psi": (
             ("time", "x"), psi,
             {"units": "s-2", "long_name": "psi = 1/2 (dv/dx)^2, mean of the two face values (THEORY.md 2.3)"},
@@ -245,69 +237,25 @@ def assemble(
             {"units": "1", "long_name": "plug id (-1 outside plugs)"},
         ),
     }  # fmt: skip
-    ds = xr.Dataset(data, coords=coords)
     if friction_stress is not None:
-        ds = ds.assign_coords(
-            x_face=("x_face", np.concatenate((x - 0.5 * dx, [x[-1] + 0.5 * dx])), {"units": "m"})
+        faces = np.concatenate((x - 0.5 * dx, [x[-1] + 0.5 * dx]))
+        out["x_face"] = xr.DataArray(faces, dims=("x_face",), attrs={"units": "m"})
+        long_name = "friction stress gamma*sigma_xx*sgn(dv/dx) on faces, last step"
+        units = "Pa"
+        if radial:
+            long_name = (
+                "friction force per unit length gamma*p*2*pi*r*sgn(dv/dr) on faces, last step"
+            )
+            units = "N m-1"
+        out["friction_stress"] = (
+            ("time", "x_face"),
+            friction_stress,
+            {"units": units, "long_name": long_name},
         )
-        ds["friction_stress"] = (
-            ("time", "x_face"), friction_stress,
-            {"units": "Pa", "long_name": "friction stress gamma*sigma_xx*sgn(dv/dx) on faces, last step"},
-        )  # fmt: skip
-    for name, values in (budgets or {}).items():
-        long_name, units = budget_meta[name]
-        ds[name] = ("time", values, {"units": units, "long_name": long_name})
-    ds = ds.assign(records_to_variables(rows))
-    ds.attrs.update(attrs)
-    ds.attrs["events"] = json.dumps([[t, kind, list(ids)] for t, kind, ids in events])
-    ds.attrs["package"] = "davinci-fluids"
-    ds.attrs["version"] = __version__
-    return ds
-
-
-def build_dataset(sim, state) -> xr.Dataset:
-    """Dataset of a grid-solver run (see module docstring); duct runs: 2D layout."""
-    solver = sim.solver
-    if getattr(solver, "name", "") == "duct":
-        from davinci_fluids.simulation.results_duct import build_duct_dataset
-
-        return build_duct_dataset(sim, state)
-    snaps = state.snapshots
-    times, velocity, flux, step_dt, impulse = snaps.arrays()
-    dx = solver.channel.dx
-    periodic = solver.channel.periodic
-    pipe = getattr(solver, "geometry", "planar") == "axisymmetric"
-    plug_map, rows, events = grid_plug_records(
-        times, velocity, flux, step_dt, impulse, solver.x, dx, solver.mass, periodic, pipe
-    )
-    budgets = {name: np.array([b[name] for b in snaps.budget]) for name in BUDGET_VARIABLES}
-    with np.errstate(invalid="ignore"):
-        stress = flux / step_dt[:, None]
-    attrs = {
-        "method": "grid",
-        "status": state.status,
-        "dt": sim.dt,
-        "t_end": sim.t_end,
-        "cells": solver.channel.cells,
-        "solver": "implicit Euler; exact weighted taut-string TV prox (davinci_fluids.prox.tv1d)",
-        "plug_tolerance": "2*N*eps*max|u| (rounding bound of the kernel's local sums)",
-        "steps_done": state.steps_done,
-        **sim.provenance,
-    }
-    if pipe:
-        attrs["geometry"] = "pipe (exact radial reduction: x is the distance r from the axis)"
-    ds = assemble(
-        times=times, x=solver.x, dx=dx, velocity=velocity, plug_map=plug_map, rows=rows,
-        events=events, periodic=periodic, budgets=budgets, friction_stress=stress, attrs=attrs,
-        budget_meta=BUDGET_VARIABLES_2D if pipe else BUDGET_VARIABLES,
-    )  # fmt: skip
-    if pipe:
+    table = records_to_variables(rows)
+    if radial:
         # per unit length of pipe (integrals over the cross-section), not per unit area
-        ds.x.attrs["long_name"] = "cell centre distance r from the pipe axis"
-        ds.plug_mass.attrs["units"] = "kg m-1"
-        ds.plug_friction_force.attrs["units"] = "N m-1"
-        ds.friction_stress.attrs["long_name"] = (
-            "friction force per unit length gamma*p*2*pi*r*sgn(dv/dr) on faces, last step"
-        )
-        ds.friction_stress.attrs["units"] = "N m-1"
-    return ds
+        table["plug_mass"].attrs["units"] = "kg m-1"
+        table["plug_friction_force"].attrs["units"] = "N m-1"
+    out.update(table)
+    return out

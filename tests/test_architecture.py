@@ -1,0 +1,63 @@
+"""The layering promises of docs/developer.md, checked on the source itself."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "tools"))
+
+import import_graph  # noqa: E402
+
+GRAPH = import_graph.module_imports(ROOT / "src")
+
+
+def test_no_import_cycles():
+    assert import_graph.cycles(GRAPH) == []
+
+
+def test_the_time_loop_imports_no_concrete_solver_or_diagnostic():
+    loop = {"davinci_fluids.simulation.simulation", "davinci_fluids.simulation.trackers",
+            "davinci_fluids.simulation.dataset", "davinci_fluids.simulation.schedules",
+            "davinci_fluids.simulation.checkpoint"}  # fmt: skip
+    for module in loop:
+        concrete = {d for d in GRAPH[module] if d.startswith("davinci_fluids.solvers.")
+                    and d != "davinci_fluids.solvers.base"}  # fmt: skip
+        assert not concrete, (module, concrete)
+        assert "davinci_fluids.simulation.plug_trackers" not in GRAPH[module]
+        assert not {d for d in GRAPH[module] if d.startswith("davinci_fluids.io")}
+
+
+@pytest.mark.parametrize(
+    "lower, upper",
+    [
+        ("grids", ("solvers", "simulation", "io", "api", "prox", "analysis", "plotting")),
+        ("model", ("solvers", "simulation", "io", "api", "prox", "plotting")),
+        ("prox", ("model", "solvers", "simulation", "io", "analysis", "domains")),
+        ("analysis", ("solvers", "simulation", "io", "prox")),
+        ("solvers", ("simulation", "io", "api", "cli")),
+        ("simulation", ("io", "api", "cli", "plotting")),
+        ("plotting", ("solvers", "simulation", "io", "prox")),
+    ],
+)
+def test_layers_import_only_downwards(lower, upper):
+    """Physics, discretisation, loop and I/O kept apart (STYLE.md lesson 1)."""
+    for module, deps in GRAPH.items():
+        if import_graph.layer(module) != lower:
+            continue
+        bad = {d for d in deps if import_graph.layer(d) in upper}
+        assert not bad, (module, bad)
+
+
+def test_importing_and_running_leaves_the_matplotlib_backend_alone(tmp_path):
+    code = (
+        "import matplotlib; matplotlib.use('svg');"
+        "import davinci_fluids as dv;"
+        f"dv.run({{'geometry': {{'cells': 50}}, 'run': {{'t_end': 0.01}}}}, out_dir={str(tmp_path)!r});"
+        "import matplotlib as m; print(m.get_backend())"
+    )
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert res.stdout.strip() == "svg"
+    assert (tmp_path / "profiles.png").stat().st_size > 0  # figures drawn without pyplot
