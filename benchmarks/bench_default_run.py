@@ -6,6 +6,11 @@ later runs.  Each run is a separate process, timed from start to exit.  Writes t
 "## Default run" and "## Default duct run" of benchmarks/RESULTS.md.
 
     python benchmarks/bench_default_run.py [--repeats 3] [--no-write] [--only channel|duct]
+        [--against PYTHON [--against-label TEXT]]
+
+``--against`` times another installation of the package side by side (for example a virtual
+environment with an earlier commit), alternating the two run by run, and reports the ratios
+ours/theirs: what a restructuring must show (no more than 10 % slower, cold and warm).
 """
 
 from __future__ import annotations
@@ -42,16 +47,18 @@ CASES = {
 }
 
 
-def timed_run(env: dict[str, str], out: Path, config: str | None = None) -> float:
+def timed_run(
+    env: dict[str, str], out: Path, config: str | None = None, python: str = sys.executable
+) -> float:
     start = time.perf_counter()
-    cmd = [sys.executable, "-m", "davinci_fluids", "run", *([config] if config else [])]
+    cmd = [python, "-m", "davinci_fluids", "run", *([config] if config else [])]
     subprocess.run([*cmd, "--out", str(out), "--quiet"], check=True, env=env, capture_output=True)
     return time.perf_counter() - start
 
 
-def timed_import(env: dict[str, str]) -> float:
+def timed_import(env: dict[str, str], python: str = sys.executable) -> float:
     start = time.perf_counter()
-    subprocess.run([sys.executable, "-c", "import davinci_fluids.api"], check=True, env=env)
+    subprocess.run([python, "-c", "import davinci_fluids.api"], check=True, env=env)
     return time.perf_counter() - start
 
 
@@ -90,12 +97,59 @@ def measure(case: str, repeats: int) -> str:
     return "\n".join(lines)
 
 
+def compare(case: str, repeats: int, other: str, label: str) -> str:
+    """The RESULTS.md section of one case against another installation, alternating runs."""
+    _, config, what, _ = CASES[case]
+    ours: dict[str, list[float]] = {"cold": [], "warm": []}
+    theirs: dict[str, list[float]] = {"cold": [], "warm": []}
+    with tempfile.TemporaryDirectory() as tmp:
+        for side, python, store in (("ours", sys.executable, ours), ("theirs", other, theirs)):
+            env = {**os.environ, "NUMBA_CACHE_DIR": str(Path(tmp) / f"cache-{side}")}
+            store["cold"].append(timed_run(env, Path(tmp) / f"{side}-cold", config, python))
+        for i in range(repeats):  # alternate, so that drifts of the machine hit both sides
+            for side, python, store in (("ours", sys.executable, ours), ("theirs", other, theirs)):
+                env = {**os.environ, "NUMBA_CACHE_DIR": str(Path(tmp) / f"cache-{side}")}
+                store["warm"].append(timed_run(env, Path(tmp) / f"{side}-{i}", config, python))
+    med = {k: sorted(v)[len(v) // 2] for k, v in ours.items()}
+    ref = {k: sorted(v)[len(v) // 2] for k, v in theirs.items()}
+    load = os.getloadavg()[0]
+    rows = [
+        f"{what}: this tree against {label}, alternating one process each"
+        f" (`benchmarks/bench_default_run.py --against`).",
+        "",
+        f"- date: {dt.datetime.now(dt.UTC):%Y-%m-%d %H:%M} UTC; CPU: {cpu_model()}; cores:"
+        f" {os.cpu_count()}; load average at the end: {load:.2f}",
+        "",
+        f"| run | this tree [s] | {label} [s] | ratio (this / that) |",
+        "|---|---:|---:|---:|",
+        f"| cold (empty numba cache) | {med['cold']:.1f} | {ref['cold']:.1f} |"
+        f" {med['cold'] / ref['cold']:.3f} |",
+        f"| warm (median of {repeats}) | {med['warm']:.1f} | {ref['warm']:.1f} |"
+        f" {med['warm'] / ref['warm']:.3f} |",
+        "",
+        f"All warm times, this tree: {', '.join(f'{t:.2f}' for t in ours['warm'])};"
+        f" {label}: {', '.join(f'{t:.2f}' for t in theirs['warm'])}.",
+        "",
+    ]
+    return "\n".join(rows)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--no-write", action="store_true")
     parser.add_argument("--only", choices=sorted(CASES))
+    parser.add_argument("--against", metavar="PYTHON", help="another installation's python")
+    parser.add_argument("--against-label", default="the other installation")
     args = parser.parse_args()
+    if args.against:
+        for case in [args.only] if args.only else list(CASES):
+            title = CASES[case][0].replace("## ", "## Against an earlier tree: ")
+            text = compare(case, args.repeats, args.against, args.against_label)
+            print(title + "\n\n" + text)
+            if not args.no_write:
+                write_section(title, text, Path(__file__).with_name("RESULTS.md"))
+        return
     for case in [args.only] if args.only else list(CASES):
         text = measure(case, args.repeats)
         print(CASES[case][0] + "\n\n" + text)

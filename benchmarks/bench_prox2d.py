@@ -734,10 +734,11 @@ def source_fingerprint() -> str:
     import subprocess  # noqa: PLC0415
 
     root = HERE.parent
+    prox = root / "src/davinci_fluids/prox"
     files = [
-        root / "src/davinci_fluids/prox" / name
+        prox / name
         for name in ("tv2d.py", "_tv2d_kernel.py", "_tv2d_reference.py", "_tv2d_newton.py")
-    ]
+    ] + sorted((prox / "_tv2d_kernels").glob("*.py"))  # the kernel families
     digest = hashlib.sha256(b"".join(p.read_bytes() for p in files if p.exists())).hexdigest()
     try:
         head = subprocess.run(

@@ -11,6 +11,8 @@ sys.path.insert(0, str(ROOT / "tools"))
 
 import import_graph  # noqa: E402
 
+pytestmark = pytest.mark.exact
+
 GRAPH = import_graph.module_imports(ROOT / "src")
 
 

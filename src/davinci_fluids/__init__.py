@@ -18,7 +18,7 @@ The public API (stable names):
   :mod:`davinci_fluids.plotting` (figures from a Dataset).
 """
 
-from davinci_fluids import analytic, prox
+from davinci_fluids import analytic, plotting, prox
 from davinci_fluids._version import __version__
 from davinci_fluids.api import build_simulation, run
 from davinci_fluids.domains import Channel, Duct
@@ -75,6 +75,7 @@ __all__ = [
     "__version__",
     "analytic",
     "build_simulation",
+    "plotting",
     "prox",
     "register_diagnostic",
     "register_kind",

@@ -25,6 +25,8 @@ import pytest
 from davinci_fluids.api import run
 from davinci_fluids.io.config import load_config
 
+pytestmark = pytest.mark.regression
+
 HERE = Path(__file__).resolve().parent
 CONFIG_DIR = HERE / "configs"
 DATA_DIR = HERE / "data"

@@ -27,6 +27,8 @@ from davinci_fluids.io.registry import unregister_kind
 from davinci_fluids.simulation import Contribution, TimeInterval
 from davinci_fluids.simulation.checkpoint import load_checkpoint
 
+pytestmark = pytest.mark.exact
+
 
 class HeatReport:
     """A step report: the new field and the diffusive impulse of each cell."""
@@ -153,9 +155,10 @@ def test_new_model_runs_through_simulation_trackers_and_dataset(tmp_path):
     h = 1.0 / n
     lam = 2 * (4 / h**2) * np.sin(np.pi * h) ** 2
     steps = np.rint(ds.time.values / dt)
-    expected = mode(*np.meshgrid(grid.centers("x"), grid.centers("y")))[None] * (
-        1 + dt * kappa * lam
-    ) ** -steps[:, None, None]
+    expected = (
+        mode(*np.meshgrid(grid.centers("x"), grid.centers("y")))[None]
+        * (1 + dt * kappa * lam) ** -steps[:, None, None]
+    )
     np.testing.assert_allclose(ds.temperature.values, expected, rtol=0, atol=1e-13)
     # the package's budget tracker: ∫T conserved, energy identity closes to round-off
     assert np.ptp(ds.momentum.values) < 1e-14

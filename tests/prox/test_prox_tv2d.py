@@ -2,31 +2,18 @@
 
 import numpy as np
 import pytest
+from tv2d_cases import cell_average, centres, disc_in_disc
 
 from davinci_fluids.prox import _tv2d_kernel as K
 from davinci_fluids.prox import _tv2d_reference as R
 from davinci_fluids.prox.tv2d import _reference_problem, _Setup, tv2d
 
+pytestmark = pytest.mark.exact
+
 SCHEMES = ["upwind", "sym4", "iso"]
 
 
 # --------------------------------------------------------------------------- helpers
-def cell_average(indicator, n, half_width=1.0, sub=6):
-    """Cell averages of an indicator on the square [-L, L]² cut into n×n cells."""
-    h = 2.0 * half_width / n
-    off = (np.arange(sub) + 0.5) / sub * h
-    x = (-half_width + np.arange(n) * h)[:, None] + off[None, :]
-    x = x.ravel()
-    vals = indicator(x[:, None], x[None, :]).astype(float)
-    return vals.reshape(n, sub, n, sub).mean(axis=(1, 3))
-
-
-def centres(n, half_width=1.0):
-    h = 2.0 * half_width / n
-    x = -half_width + (np.arange(n) + 0.5) * h
-    return np.meshgrid(x, x, indexing="ij")
-
-
 def random_setup(rng, scheme, walls, periodic=(False, False)):
     n0, n1 = rng.integers(1, 9, size=2) if any(periodic) else rng.integers(3, 9, size=2)
     w = rng.normal(size=(n0, n1))
@@ -295,75 +282,6 @@ def test_gap_certificate_is_honest(scheme):
 
 
 # --------------------------------------------------------------------------- exact TV flows
-def disc_in_disc(n, t=0.05, r_in=0.4, r_out=0.9, **kw):
-    """Indicator of a disc inside a circular duct with free walls: an exact two-plug solution.
-
-    Both the disc (Per/|C| = 2/R) and the annulus around it (flux 2πR t spread over its area,
-    radially calibrable) stay flat: heights 1 − 2t/R and 2Rt/(R_out² − R²).
-    """
-    h = 2.0 / n
-    chi = cell_average(lambda x, y: x * x + y * y <= r_in**2, n)
-    X, Y = centres(n)
-    mask = X**2 + Y**2 <= r_out**2
-    w = np.where(mask, chi, 0.0)
-    u, info = tv2d(w, t / h, mask=mask, **kw)
-    a = 1.0 - 2.0 * t / r_in
-    b = 2.0 * r_in * t / (r_out**2 - r_in**2)
-    exact = np.where(mask, a * chi + b * (1 - chi), 0.0)
-    l1 = np.sum(np.abs(u - exact)[mask]) * h * h / (np.pi * r_in**2)
-    return u, info, l1, abs(u[n // 2, n // 2] - a)
-
-
-def test_disc_is_calibrable_error_shrinks_under_refinement():
-    errors = []
-    for n in (24, 48, 96):
-        _, info, l1, height = disc_in_disc(n, tol=1e-6)
-        assert info.converged
-        errors.append((l1, height))
-    l1 = np.array([e[0] for e in errors])
-    orders = np.log2(l1[:-1] / l1[1:])
-    print("disc L1 errors", l1, "orders", orders)
-    assert np.all(np.diff(l1) < 0)
-    assert l1[-1] < 0.02
-    assert errors[-1][1] < 0.01  # plateau height within 1 % of 1 − 2t/R
-
-
-def test_rounded_square_is_calibrable_with_mass_weights():
-    """A square of side a with corners rounded to radius a/3 ≥ a/(2+√π) is calibrable.
-
-    Convex sets are calibrable iff their curvature ≤ Per/|C| (Alter–Caselles–Chambolle); here
-    1/r = 3/a ≤ Per/|C|.  With uniform density ρ its plateau drops at rate Per/(ρ|C|).
-    """
-    side, r, t, rho = 0.8, 0.8 / 3, 0.04, 2.0
-    area = side**2 - (4 - np.pi) * r**2
-    per = 4 * side - (8 - 2 * np.pi) * r
-    assert 1 / r <= per / area
-    exact = 1.0 - t * per / (rho * area)
-    c = side / 2 - r
-
-    def shape(x, y):
-        dx = np.maximum(np.abs(x) - c, 0)
-        dy = np.maximum(np.abs(y) - c, 0)
-        return (np.abs(x) <= side / 2) & (np.abs(y) <= side / 2) & (dx * dx + dy * dy <= r * r)
-
-    errs = []
-    for n in (24, 96):
-        h = 2.0 / n
-        w = cell_average(shape, n)
-        u, info = tv2d(w, t * h, mass=rho * h * h, tol=1e-6)  # physical scaling m = ρh², λ = th
-        assert info.converged
-        errs.append(abs(u[n // 2, n // 2] - exact))
-        # a plug: the centre region is exactly uniform after the polish
-        if info.polished:
-            core = u[n // 2 - 3 : n // 2 + 3, n // 2 - 3 : n // 2 + 3]
-            assert np.unique(core).size == 1
-    print("rounded square plateau errors", errs, "order", np.log2(errs[0] / errs[1]) / 2)
-    # the error oscillates with the digitisation of the shape (docs/tv2d.md); over a factor 4
-    # in h it falls clearly
-    assert errs[1] < 0.5 * errs[0]
-    assert errs[1] < 5e-3
-
-
 def test_square_corners_round_off():
     """A square is not calibrable: its plateau (the Cheeger set) drops at (2+√π)/a, corners lower."""
     n, side, t = 48, 0.8, 0.04

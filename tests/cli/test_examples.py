@@ -8,11 +8,13 @@ from davinci_fluids.api import run
 from davinci_fluids.cli import _default_config_text
 from davinci_fluids.io.config import load_config
 
-EXAMPLES = sorted((Path(__file__).parents[1] / "examples").glob("*.toml"))
+pytestmark = pytest.mark.exact
+
+EXAMPLES = sorted((Path(__file__).parents[2] / "examples").glob("*.toml"))
 
 
 def test_builtin_default_is_the_shipped_example():
-    shipped = (Path(__file__).parents[1] / "examples" / "paper_parabola.toml").read_text()
+    shipped = (Path(__file__).parents[2] / "examples" / "paper_parabola.toml").read_text()
     assert _default_config_text() == shipped
 
 

@@ -14,6 +14,8 @@ from cli_helpers import davinci, write
 
 from davinci_fluids.cli import main
 
+pytestmark = pytest.mark.exact
+
 SMALL = """
 [material]
 density = 1.0

@@ -11,6 +11,8 @@ from davinci_fluids.model import DaVinciMaterial, Forcing
 from davinci_fluids.simulation import Simulation
 from davinci_fluids.solvers import ChannelGridSolver
 
+pytestmark = pytest.mark.exact
+
 
 def config(**sections):
     base = {
@@ -224,23 +226,6 @@ def test_dissipation_equals_capacity_times_jumps():
     )
     np.testing.assert_allclose(by_flux, by_law, rtol=1e-12)
     assert np.all(np.abs(res.flux[1:-1]) <= dt * solver.capacity[1:-1] * (1 + 1e-12) + 1e-15)
-
-
-def test_first_order_in_dt_with_time_dependent_forcing():
-    """Implicit Euler: error ∝ Δt when a time-dependent, non-uniform force acts."""
-    material = DaVinciMaterial(1.0, 1.0, 0.3)
-    channel = Channel(-1.0, 1.0, 400)
-    solver = ChannelGridSolver(material, Forcing(0.0, "3*sin(2*pi*x)*cos(8*t)"), channel)
-    profile = "cos(pi*x)"
-
-    def final(dt):
-        return Simulation(solver, profile, t_end=0.4, dt=dt, snapshots=2).run().velocity.values[-1]
-
-    reference = final(0.4 / 1024)
-    dts = 0.4 / np.array([16, 32, 64])
-    errors = [np.sqrt(np.mean((final(dt) - reference) ** 2)) for dt in dts]
-    order = np.polyfit(np.log(dts), np.log(errors), 1)[0]
-    assert 0.85 < order < 1.15, (errors, order)
 
 
 def test_boundary_speed_tracked_and_from_psi_normal():

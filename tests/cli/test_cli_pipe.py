@@ -15,6 +15,8 @@ from davinci_fluids.api import build_simulation, summarize
 from davinci_fluids.errors import ConfigError
 from davinci_fluids.io.config import parse_config
 
+pytestmark = pytest.mark.exact
+
 PIPE = """
 [material]
 density = 1.0

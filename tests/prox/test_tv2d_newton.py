@@ -13,6 +13,8 @@ from davinci_fluids.prox import _tv2d_newton as N
 from davinci_fluids.prox import _tv2d_reference as R
 from davinci_fluids.prox.tv2d import _reference_problem, _Setup, tv2d
 
+pytestmark = pytest.mark.exact
+
 PERIODIC = [(False, False), (True, False), (False, True), (True, True)]
 
 

@@ -6,6 +6,8 @@ import pytest
 import davinci_fluids as dv
 from davinci_fluids import analytic
 
+pytestmark = pytest.mark.exact
+
 KW = dict(friction=0.5, normal_stress=1.0, density=1.0, alpha=0.5, x0=0.5)
 
 

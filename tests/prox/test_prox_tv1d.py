@@ -7,6 +7,8 @@ from brute_force import brute_force_tv1d, objective
 from davinci_fluids.prox import tv1d
 from davinci_fluids.prox._taut_string_reference import reference_chain
 
+pytestmark = pytest.mark.exact
+
 MODES = ["free", "left_wall", "right_wall", "both_walls", "equal_walls", "periodic"]
 
 

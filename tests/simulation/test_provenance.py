@@ -4,9 +4,12 @@ and its rebuilt config reproduces the run."""
 import tomllib
 
 import numpy as np
+import pytest
 
 import davinci_fluids as dv
 from davinci_fluids.io.config import parse_config
+
+pytestmark = pytest.mark.exact
 
 PROVENANCE = {"config", "parameters", "davinci_fluids_version", "version", "solver", "method",
               "status", "dt", "t_end", "steps_done", "events", "package"}  # fmt: skip

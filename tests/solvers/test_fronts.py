@@ -29,6 +29,8 @@ from davinci_fluids.solvers.fronts import (
     solve_fronts,
 )
 
+pytestmark = pytest.mark.exact
+
 RTOL_ANALYTIC = 1e-9  # the brief asks for 1e-6; the method is exact to round-off
 
 

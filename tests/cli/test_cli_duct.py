@@ -10,6 +10,8 @@ from cli_helpers import davinci, write
 
 from davinci_fluids.cli import main
 
+pytestmark = pytest.mark.exact
+
 DUCT = """
 [material]
 density = 1.0

@@ -15,6 +15,8 @@ from davinci_fluids.analysis.plugs2d import (
     wall_cells_of,
 )
 
+pytestmark = pytest.mark.exact
+
 EPS = np.finfo(float).eps
 
 

@@ -6,6 +6,8 @@ import pytest
 from davinci_fluids.errors import ConfigError
 from davinci_fluids.geometry.duct import Duct, load_mask
 
+pytestmark = pytest.mark.exact
+
 
 def test_disk_and_annulus_areas_converge_to_exact():
     errors = []

@@ -1,6 +1,7 @@
 """Plug detection, ids over time, ψ and the weak (PsiNormal) speed on simple exact inputs."""
 
 import numpy as np
+import pytest
 
 from davinci_fluids.analysis.plugs import (
     PlugRun,
@@ -11,6 +12,8 @@ from davinci_fluids.analysis.plugs import (
     psi_faces,
     psi_front_speed,
 )
+
+pytestmark = pytest.mark.exact
 
 
 def test_runs_of_equal_values_are_plugs():

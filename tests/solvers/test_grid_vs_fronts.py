@@ -9,6 +9,8 @@ from davinci_fluids import analytic
 from davinci_fluids.api import build_simulation, run
 from davinci_fluids.errors import ConfigError
 
+pytestmark = pytest.mark.convergence
+
 MULTI = {
     "material": {"density": 1.0, "friction": 0.5, "normal_stress": 1.0},
     "forcing": {"gravity": 1.0},
