@@ -23,6 +23,7 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
+
 def _series(per: str, integral: str, momentum: str, energy: str) -> dict[str, tuple[str, str]]:
     """The eight budget series with the units of one measure (impulses share the momentum's
     units, works and dissipations the energy's)."""
