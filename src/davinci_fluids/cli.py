@@ -132,7 +132,7 @@ def _print_summary(ds, out: Path, elapsed: float) -> None:
     print(
         f"davinci: {ds.attrs.get('method')} run to t = {float(ds.time[-1]):.6g} s in {elapsed:.1f} s -> {out}/"
     )
-    if summary.get("method") == "duct" and summary.get("steps"):
+    if summary.get("steps"):  # a kind whose steps are certified reports them
         print(
             f"  {summary['steps']} steps, every one certified: max relative gap "
             f"{summary['max_step_gap']:.2e} <= tolerance {summary['tolerance']:.0e} "

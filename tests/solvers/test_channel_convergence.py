@@ -34,3 +34,25 @@ def test_first_order_in_dt_with_time_dependent_forcing():
     errors = [np.sqrt(np.mean((final(dt) - reference) ** 2)) for dt in dts]
     order = np.polyfit(np.log(dts), np.log(errors), 1)[0]
     assert 0.85 < order < 1.15, (errors, order)
+
+
+def test_plug_half_width_converges_at_second_order_in_space():
+    """Free parabola without forcing: each step is the exact TV flow in time (THEORY.md §3),
+    so the error of the half-width against (PlugPosition) is the grid's alone.  Sub-cell
+    plug edges make it second order (measured 3.3e-4 at 500 cells to 3.0e-7 at 16 000)."""
+    from davinci_fluids import analytic
+
+    errors = []
+    sizes = (500, 1000, 2000, 4000, 8000, 16000)
+    for n in sizes:
+        solver = ChannelGridSolver(DaVinciMaterial(1.0, 1.0, 0.5), Forcing(0.0), Channel(-1, 1, n))
+        ds = Simulation(solver, "1 - 0.5*(x/0.5)**2", t_end=0.05, dt=0.01, snapshots=6).run()
+        sel = (ds.plug_at_wall.values == 0) & (ds.plug_time.values > 0)
+        t, half = ds.plug_time.values[sel], ds.plug_width.values[sel] / 2
+        exact = analytic.parabolic_half_width(
+            t, friction=0.5, normal_stress=1.0, density=1.0, alpha=0.5, x0=0.5
+        )
+        errors.append(np.max(np.abs(half / exact - 1)))
+    order = -np.polyfit(np.log(sizes), np.log(errors), 1)[0]
+    assert order > 1.8, (errors, order)
+    assert errors[-1] < 1e-6

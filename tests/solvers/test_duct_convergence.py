@@ -74,3 +74,17 @@ def test_paraboloid_plug_law_2d_and_radial():
     assert np.max(np.abs(R_radial / R_exact - 1)) < 1e-3
     assert errors[1] < 0.09 and errors[1] < 0.8 * errors[0]
     assert np.max(np.abs(V / V_exact - 1)) < 0.01
+
+
+@pytest.mark.slow
+def test_paraboloid_plug_radius_under_refinement_to_168():
+    """The 2D paraboloid's equivalent plug radius against the axisymmetric law at 42², 84²
+    and 168² (a longer study than the default suite's two resolutions): the error must shrink
+    at every refinement.  The upwind TV's octagonal plugs limit the order (docs/duct.md)."""
+    kw = dict(friction=0.5, normal_stress=1.0, density=1.0, alpha=0.5, x0=0.5)
+    errors = []
+    for n in (42, 84, 168):
+        t, R, _ = paraboloid_radius_2d(n)
+        errors.append(np.max(np.abs(R / analytic.paraboloid_plug_radius(t, **kw) - 1)))
+    print(f"paraboloid 2D radius errors {np.round(errors, 4)} at 42, 84, 168")
+    assert errors[0] > errors[1] > errors[2], errors

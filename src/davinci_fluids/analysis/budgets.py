@@ -144,20 +144,6 @@ class Budget:
         for f in fields(increment):
             setattr(self, f.name, getattr(self, f.name) + float(getattr(increment, f.name)))
 
-    def add_step(
-        self,
-        before: np.ndarray,
-        after: np.ndarray,
-        mass: np.ndarray,
-        impulse: np.ndarray,
-        flux: np.ndarray,
-        wall_velocity: tuple[float, float],
-        periodic: bool,
-    ) -> None:
-        """Accumulate one implicit channel step (:func:`channel_increment`)."""
-        self.add(after, mass, channel_increment(before, after, mass, impulse, flux,
-                                                wall_velocity, periodic))  # fmt: skip
-
 
 def momentum_residual(budget: Budget, initial: Budget) -> float:
     """(P − P₀) − (impulse of forcing + walls); zero up to round-off."""

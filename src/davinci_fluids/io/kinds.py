@@ -110,7 +110,7 @@ def build_pipe(config: Config) -> Built:
     _, right = config.walls.resolved()
     channel = Channel(0.0, g.radius, g.cells, Wall(side="left"), _wall(right, "right"))
     _channel_profiles(config, material, forcing, channel)
-    stepper = ChannelGridSolver(material, forcing, channel, geometry="axisymmetric")
+    stepper = ChannelGridSolver(material, forcing, channel, metric="radial")
     return Built(stepper, channel, {"material": material, "forcing": forcing},
                  f"pipe of radius {channel.b:g}, {channel.cells} radial cells")  # fmt: skip
 

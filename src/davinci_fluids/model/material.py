@@ -83,29 +83,30 @@ class DaVinciMaterial:
             "normal_stress": self.normal_stress.to_config(),  # type: ignore[union-attr]
         }
 
-    def _coords(self, x, y) -> dict[str, np.ndarray]:
-        return _named(self.coordinates, x, y)
-
-    def density_at(self, x: np.ndarray, y: np.ndarray | None = None) -> np.ndarray:
-        """ρ at positions ``x`` (and ``y``) [kg m⁻³]; ConfigError where not positive."""
-        rho = self.density(**self._coords(x, y))  # type: ignore[operator]
+    def density_at(self, *positions: np.ndarray | None) -> np.ndarray:
+        """ρ at positions given in the order of ``coordinates`` [kg m⁻³]; ConfigError where not
+        positive (``density_at(x)``, ``density_at(x, y)``, …)."""
+        rho = self.density(**_named(self.coordinates, positions))  # type: ignore[operator]
         _check_nonnegative(rho, "material.density", strictly=True)
         return rho
 
-    def normal_stress_at(self, x: np.ndarray, y: np.ndarray | None = None) -> np.ndarray:
-        """σ_xx (duct: p) at positions ``x`` (and ``y``) [Pa]; ConfigError where negative."""
-        sigma = self.normal_stress(**self._coords(x, y))  # type: ignore[operator]
+    def normal_stress_at(self, *positions: np.ndarray | None) -> np.ndarray:
+        """σ_xx (duct: p) at positions in the order of ``coordinates`` [Pa]; ConfigError where
+        negative."""
+        sigma = self.normal_stress(**_named(self.coordinates, positions))  # type: ignore[operator]
         _check_nonnegative(sigma, "material.normal_stress")
         return sigma
 
-    def traction_at(self, x: np.ndarray, y: np.ndarray | None = None) -> np.ndarray:
+    def traction_at(self, *positions: np.ndarray | None) -> np.ndarray:
         """Coulomb traction capacity γ σ_xx (duct: γ p) [Pa] (THEORY.md §2.2)."""
-        return self.friction * self.normal_stress_at(x, y)
+        return self.friction * self.normal_stress_at(*positions)
 
 
-def _named(names: tuple[str, ...], x, y) -> dict[str, np.ndarray]:
-    """The positions ``x`` (and ``y``) under the profile variable names, in order."""
-    values = (x,) if y is None else (x, y)
+def _named(names: tuple[str, ...], positions: tuple) -> dict[str, np.ndarray]:
+    """The positions under the profile variable names, in order (trailing Nones dropped)."""
+    values = list(positions)
+    while values and values[-1] is None:
+        values.pop()
     if len(values) != len(names):
         raise ValueError(f"expected {len(names)} coordinate arrays ({', '.join(names)})")
     return dict(zip(names, values, strict=True))
@@ -118,7 +119,9 @@ class Forcing:
     Parameters
     ----------
     gravity
-        Body acceleration g along ẑ [m s⁻²].
+        Body acceleration g [m s⁻²]: a number, along ẑ for the unidirectional flows, or a vector
+        with one component per axis of a model in the plane or in space
+        (:attr:`gravity_vector`).
     body_force
         Optional extra force density f(x, t) [N m⁻³] (a stirring force); number or expression
         in ``x`` and ``t`` (duct: ``x``, ``y`` and ``t``).
@@ -126,25 +129,42 @@ class Forcing:
         Spatial variables: ``("x",)`` (channel), ``("x", "y")`` (duct) or ``("r",)`` (pipe).
     """
 
-    gravity: float = 0.0
+    gravity: float | tuple[float, ...] = 0.0
     body_force: Profile | ProfileSpec | None = field(default=None)
     coordinates: tuple[str, ...] = ("x",)
 
     def __post_init__(self) -> None:
-        if not np.isfinite(self.gravity):
+        if isinstance(self.gravity, list | tuple | np.ndarray):
+            object.__setattr__(self, "gravity", tuple(float(g) for g in self.gravity))
+        if not np.all(np.isfinite(self.gravity)):
             raise ConfigError("forcing.gravity", f"must be finite, got {self.gravity}")
         if self.body_force is not None:
             bf = as_profile(self.body_force, (*self.coordinates, "t"), "forcing.body_force")
             object.__setattr__(self, "body_force", None if bf.is_constant and bf.spec == 0 else bf)
 
+    @property
+    def gravity_vector(self) -> np.ndarray:
+        """g as a vector (one component for a scalar g along ẑ) [m s⁻²]."""
+        return np.atleast_1d(np.asarray(self.gravity, dtype=float))
+
+    def along_flow(self) -> float:
+        """g along ẑ, the flow direction of the unidirectional models [m s⁻²]; a vector g is
+        refused there (those models have no other direction)."""
+        if isinstance(self.gravity, tuple):
+            raise ConfigError("forcing.gravity", "a unidirectional flow takes g along z: a number")
+        return float(self.gravity)
+
     def to_config(self) -> dict[str, object]:
         """The ``[forcing]`` table."""
         body = 0.0 if self.body_force is None else self.body_force.to_config()  # type: ignore[union-attr]
-        return {"gravity": self.gravity, "body_force": body}
+        gravity = list(self.gravity) if isinstance(self.gravity, tuple) else self.gravity
+        return {"gravity": gravity, "body_force": body}
 
-    def body_force_at(self, x: np.ndarray, t: float, y: np.ndarray | None = None) -> np.ndarray:
+    def body_force_at(
+        self, x: np.ndarray, t: float, y: np.ndarray | None = None, z: np.ndarray | None = None
+    ) -> np.ndarray:
         """f(x, t) (duct: f(x, y, t)) [N m⁻³]; zeros without a body force."""
         if self.body_force is None:
-            shape = np.broadcast_shapes(np.shape(x), np.shape(y) if y is not None else ())
-            return np.zeros(shape)
-        return self.body_force(**_named(self.coordinates, x, y), t=t)  # type: ignore[operator]
+            shapes = [np.shape(v) for v in (x, y, z) if v is not None]
+            return np.zeros(np.broadcast_shapes(*shapes))
+        return self.body_force(**_named(self.coordinates, (x, y, z)), t=t)  # type: ignore[operator]

@@ -42,6 +42,7 @@ class FrontTrackingSimulation:
     ) -> None:
         from davinci_fluids.solvers.fronts import check_supported
 
+        forcing.along_flow()  # g along z, a number (else ConfigError)
         self.material = material
         self.forcing = forcing
         self.channel = channel

@@ -87,8 +87,12 @@ class ChannelGridSolver:
     ----------
     material, forcing, channel
         The model and the domain; validated when this object is built.
+    metric
+        ``"cartesian"`` (the channel, per unit area) or ``"radial"`` (a round pipe, on a
+        :class:`~davinci_fluids.grids.RadialGrid`); the same choice as ``geometry``, by the
+        grid's name for it.
     geometry
-        ``"planar"`` (the channel, per unit area) or ``"axisymmetric"``: a round pipe with
+        Former name of ``metric``: ``"planar"`` (the channel, per unit area) or ``"axisymmetric"``: a round pipe with
         v = v(r) ẑ on r ∈ [0, R] = [channel.a, channel.b] (a = 0; the profiles' ``x`` is r; the
         right wall is the pipe wall).  The duct's TV flow then reduces exactly to a 1D weighted
         problem with cell masses ρπ(r₊² − r₋²) and face weights γp·2πr (THEORY.md §3).
@@ -115,13 +119,19 @@ class ChannelGridSolver:
         channel: Channel,
         *,
         geometry: str = "planar",
+        metric: str | None = None,
     ) -> None:
+        if metric is not None:  # the grid's metric by its own name; `geometry` is the old one
+            if metric not in ("cartesian", "radial"):
+                raise ConfigError("metric", f"must be 'cartesian' or 'radial', got {metric!r}")
+            geometry = "planar" if metric == "cartesian" else "axisymmetric"
         if geometry not in METRICS:
             raise ConfigError("geometry", f"must be 'planar' or 'axisymmetric', got {geometry!r}")
         if geometry == "axisymmetric" and (channel.a != 0.0 or channel.periodic):
             raise ConfigError(
                 "geometry.x", "a round pipe runs over r in [0, R]: a = 0, no periodic ends"
             )
+        forcing.along_flow()  # a unidirectional flow: g along z, a number (else ConfigError)
         self.material = material
         self.forcing = forcing
         self.channel = channel

@@ -123,7 +123,7 @@ class DuctSolver:
     forcing
         Gravity g along the duct and an optional body force f(x, y, t).
     duct
-        The cross-section (:class:`~davinci_fluids.geometry.duct.Duct`); its cells must be
+        The cross-section (:class:`~davinci_fluids.domains.Duct`); its cells must be
         square (dx = dy).
     tolerance
         Certified relative duality gap of every step (default 1e-8).
@@ -167,6 +167,7 @@ class DuctSolver:
                 f"duct cells must be square (dx = dy), got dx = {duct.dx:.6g}, "
                 f"dy = {duct.dy:.6g}; choose cells = [nx, ny] in the ratio of the box sides",
             )
+        forcing.along_flow()  # a unidirectional flow: g along z, a number (else ConfigError)
         self.material = material
         self.forcing = forcing
         self.duct = duct

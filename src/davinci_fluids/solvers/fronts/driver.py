@@ -10,8 +10,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike
 
+from davinci_fluids.domains.channel import Channel
 from davinci_fluids.errors import ConfigError
-from davinci_fluids.geometry.channel import Channel
 from davinci_fluids.model.material import DaVinciMaterial, Forcing
 from davinci_fluids.model.profiles import Profile, as_profile
 
@@ -105,7 +105,7 @@ def solve_fronts(
 
     Examples
     --------
-    >>> from davinci_fluids.geometry.channel import Channel
+    >>> from davinci_fluids.domains.channel import Channel
     >>> from davinci_fluids.model.material import DaVinciMaterial, Forcing
     >>> from davinci_fluids.model.profiles import Profile
     >>> sol = solve_fronts(DaVinciMaterial(1.0, 1.0, 0.5), Forcing(0.0), Channel(-1, 1, 50),

@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 
-from davinci_fluids.geometry.channel import Channel
+from davinci_fluids.domains.channel import Channel
 from davinci_fluids.model.material import DaVinciMaterial
 from davinci_fluids.model.profiles import Profile
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from davinci_fluids.geometry.channel import Channel
+from davinci_fluids.domains.channel import Channel
 from davinci_fluids.model.material import DaVinciMaterial, Forcing
 from davinci_fluids.model.profiles import Profile
 
