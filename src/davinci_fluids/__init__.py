@@ -16,33 +16,70 @@ The public API (stable names):
 - :mod:`davinci_fluids.prox` (:func:`~davinci_fluids.prox.tv1d`,
   :func:`~davinci_fluids.prox.tv2d`), :mod:`davinci_fluids.analytic` (closed forms) and
   :mod:`davinci_fluids.plotting` (figures from a Dataset).
+
+Names are imported on first use (PEP 562), so that ``import davinci_fluids.cli`` is instant:
+the command line then loads NumPy, numba and xarray inside its error boundary, where a Ctrl-C
+is one line and exit code 130, not a traceback.
 """
 
-from davinci_fluids import analytic, plotting, prox
+import importlib
+
 from davinci_fluids._version import __version__
-from davinci_fluids.api import build_simulation, run
-from davinci_fluids.domains import Channel, Duct
-from davinci_fluids.errors import ConfigError, DavinciError, SimulationError
-from davinci_fluids.fields import FieldSpec, State
-from davinci_fluids.grids import CartesianGrid, Grid, RadialGrid
-from davinci_fluids.io.registry import Built, Kind, register_kind
-from davinci_fluids.model import DaVinciMaterial, Forcing, Profile, Wall
-from davinci_fluids.simulation import (
-    FrontTrackingSimulation,
-    IterationInterval,
-    Simulation,
-    TimeInterval,
-    Tracker,
-    register_diagnostic,
-)
-from davinci_fluids.solvers import (
-    Certificate,
-    ChannelGridSolver,
-    DuctSolver,
-    SplitStepper,
-    Stepper,
-    Term,
-)
+
+#: public name -> module that defines it
+_SOURCES = {
+    "Built": "davinci_fluids.io.registry",
+    "CartesianGrid": "davinci_fluids.grids",
+    "Certificate": "davinci_fluids.solvers",
+    "Channel": "davinci_fluids.domains",
+    "ChannelGridSolver": "davinci_fluids.solvers",
+    "ConfigError": "davinci_fluids.errors",
+    "DaVinciMaterial": "davinci_fluids.model",
+    "DavinciError": "davinci_fluids.errors",
+    "Duct": "davinci_fluids.domains",
+    "DuctSolver": "davinci_fluids.solvers",
+    "FieldSpec": "davinci_fluids.fields",
+    "Forcing": "davinci_fluids.model",
+    "FrontTrackingSimulation": "davinci_fluids.simulation",
+    "Grid": "davinci_fluids.grids",
+    "IterationInterval": "davinci_fluids.simulation",
+    "Kind": "davinci_fluids.io.registry",
+    "Profile": "davinci_fluids.model",
+    "RadialGrid": "davinci_fluids.grids",
+    "Simulation": "davinci_fluids.simulation",
+    "SimulationError": "davinci_fluids.errors",
+    "SplitStepper": "davinci_fluids.solvers",
+    "State": "davinci_fluids.fields",
+    "Stepper": "davinci_fluids.solvers",
+    "Term": "davinci_fluids.solvers",
+    "TimeInterval": "davinci_fluids.simulation",
+    "Tracker": "davinci_fluids.simulation",
+    "Wall": "davinci_fluids.model",
+    "build_simulation": "davinci_fluids.api",
+    "register_diagnostic": "davinci_fluids.simulation",
+    "register_kind": "davinci_fluids.io.registry",
+    "run": "davinci_fluids.api",
+}
+_SUBMODULES = ("analytic", "plotting", "prox")
+
+
+def __getattr__(name: str):
+    if name in _SUBMODULES:
+        module = importlib.import_module(f"davinci_fluids.{name}")
+    elif name in _SOURCES:
+        # the api registers the built-in config kinds: load it with anything from the registry
+        if _SOURCES[name] == "davinci_fluids.io.registry":
+            importlib.import_module("davinci_fluids.api")
+        module = getattr(importlib.import_module(_SOURCES[name]), name)
+    else:
+        raise AttributeError(f"module 'davinci_fluids' has no attribute {name!r}")
+    globals()[name] = module
+    return module
+
+
+def __dir__() -> list[str]:
+    return sorted(__all__)
+
 
 __all__ = [
     "Built",

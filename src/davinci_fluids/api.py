@@ -9,6 +9,7 @@ laws.  No ``if kind ==`` anywhere on this path.
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from typing import Any
 
@@ -38,6 +39,18 @@ def build_model(config: Config | dict[str, Any]) -> tuple[Any, Any, Any]:
     return built.model["material"], built.model["forcing"], built.domain
 
 
+def input_hashes(config: Config) -> dict[str, str]:
+    """SHA-256 of every input file a config names (a mask), by config key: stored in
+    checkpoints and outputs, and checked when a run is resumed."""
+    from davinci_fluids.simulation.checkpoint import sha256_file
+
+    out = {}
+    for name, value in config.geometry:
+        if name == "mask" and isinstance(value, str) and Path(value).is_file():
+            out[f"geometry.{name}"] = sha256_file(value)
+    return out
+
+
 def build_simulation(
     config: Config | dict[str, Any],
     *,
@@ -48,7 +61,10 @@ def build_simulation(
     config = _config(config)
     kind = kind_of(config)
     built = kind.build(config)
+    hashes = input_hashes(config)
     provenance = {"config": config_to_toml(config), "davinci_fluids_version": __version__}
+    if hashes:
+        provenance["input_files"] = json.dumps(hashes)
     run = config.run
     if run.method != "grid":
         if kind.driver is None:
@@ -60,6 +76,7 @@ def build_simulation(
         built.stepper, config.initial.resolved(config.geometry.kind), t_end=run.t_end,
         dt=run.dt, snapshots=run.snapshots, checkpoint_dir=checkpoint_dir,
         checkpoint_every=run.checkpoint_every, progress=progress, provenance=provenance,
+        input_hashes=hashes,
     )  # fmt: skip
 
 
@@ -78,10 +95,18 @@ def run(config: Config | dict[str, Any], out_dir: str | Path | None = None) -> x
     sim = build_simulation(config, checkpoint_dir=out_dir)
     ds = sim.run()
     if out_dir is not None:
-        from davinci_fluids.io.output import write_outputs
+        from davinci_fluids.io.output import write_run
 
-        write_outputs(ds, out_dir, summarize(ds, config), figures=config.output.figures)
+        write_run(ds, out_dir, summarize(ds, config), figures=config.output.figures)
     return ds
 
 
-__all__ = ["ConfigError", "build", "build_model", "build_simulation", "run", "summarize"]
+__all__ = [
+    "ConfigError",
+    "build",
+    "build_model",
+    "build_simulation",
+    "input_hashes",
+    "run",
+    "summarize",
+]

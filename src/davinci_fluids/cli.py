@@ -1,8 +1,11 @@
 """The ``davinci`` command line: a thin layer over :mod:`davinci_fluids.api`.
 
-Exit codes: 0 success; 1 a run that failed (non-finite state), outputs kept up to the last
-good snapshot; 2 bad input (one line naming the key, nothing on disk touched);
-130 interrupted (outputs so far written, resumable with ``--resume``).
+Exit codes: 0 success; 1 a run that failed (non-finite state, a step that cannot be
+certified, a full disk), outputs kept up to the last good snapshot; 2 bad input (one line naming
+the key, nothing on disk touched); 130 interrupted (outputs so far written, resumable with
+``--resume``).  Every failure is one line on stderr, never a traceback (``--debug`` shows
+one).  The run directory's lifecycle (lock, manifest last, resume) is
+:mod:`davinci_fluids.io.rundir`'s; docs/reliability.md says what each command promises.
 """
 
 from __future__ import annotations
@@ -26,14 +29,16 @@ def _parser() -> argparse.ArgumentParser:
         description="Simulate da Vinci fluids (dense granular flow with Coulomb friction).",
     )
     p.add_argument("--version", action="version", version=f"davinci-fluids {__version__}")
+    p.add_argument("--debug", action="store_true", help="show the traceback of an error")
     sub = p.add_subparsers(dest="command", required=True)
     r = sub.add_parser("run", help="run a config (default: the paper's example)")
     r.add_argument("config", nargs="?", help="TOML config; omitted: the built-in paper example")
     r.add_argument("--out", help="output directory (default: [output] dir of the config)")
     r.add_argument("--resume", metavar="DIR", help="continue the interrupted run in DIR")
     r.add_argument(
-        "--overwrite", action="store_true", help="start afresh over an unfinished run's checkpoint"
-    )
+        "--overwrite", action="store_true",
+        help="replace the run already in the output directory (finished or not)",
+    )  # fmt: skip
     r.add_argument("--quiet", action="store_true", help="no progress bar or summary")
     v = sub.add_parser("validate", help="check a config without running it")
     v.add_argument("config")
@@ -66,45 +71,62 @@ def _validate(args) -> int:
     return 0
 
 
-def _run(args) -> int:
-    from davinci_fluids.api import build_simulation, summarize
-    from davinci_fluids.io.config import config_to_toml, load_config
-    from davinci_fluids.io.output import atomic_write_text, write_outputs
-    from davinci_fluids.simulation.simulation import CHECKPOINT_NAME, load_checkpoint
+def _config_changes(old: str, new: str) -> str:
+    """The keys whose values differ between two config texts, as ``key: old -> new``."""
+    import tomllib
 
-    resume_state = None
-    if args.resume:
-        out = Path(args.resume)
-        if args.config:
-            raise ConfigError(
-                "--resume", "takes the config from DIR/config.toml; do not pass CONFIG too"
-            )
-        config = load_config(out / CONFIG_NAME)
-        resume_state = load_checkpoint(out)
-        if resume_state.status == "complete":
-            print(f"{out}: run already complete", file=sys.stderr)
-            return 0
-    else:
-        config = _load(args.config)
-        out = Path(args.out or config.output.dir)
-    sim = build_simulation(config, checkpoint_dir=out, progress=False if args.quiet else None)
-    if resume_state is None and (out / CHECKPOINT_NAME).exists() and not args.overwrite:
-        raise ConfigError(
-            "--out",
-            f"{out} holds an unfinished run's checkpoint; continue it with --resume {out} or pass --overwrite",
-        )
-    if sim.__class__.__name__ == "FrontTrackingSimulation" and resume_state is not None:
-        raise ConfigError("--resume", "front-tracking runs have no checkpoints; run again")
-    out.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(out / CONFIG_NAME, config_to_toml(config))
+    def flat(text: str) -> dict[str, object]:
+        out: dict[str, object] = {}
+
+        def walk(prefix: str, table: dict) -> None:
+            for k, v in table.items():
+                if isinstance(v, dict):
+                    walk(f"{prefix}{k}.", v)
+                else:
+                    out[prefix + k] = v
+
+        walk("", tomllib.loads(text))
+        return out
+
+    a, b = flat(old), flat(new)
+    keys = sorted(k for k in a.keys() | b.keys() if a.get(k) != b.get(k))
+    shown = [f"{k}: {a.get(k, '(none)')!r} -> {b.get(k, '(none)')!r}" for k in keys[:4]]
+    return "; ".join(shown) + (f"; and {len(keys) - 4} more" if len(keys) > 4 else "")
+
+
+def _summary(ds, config) -> tuple[dict, str | None]:
+    """summary.json, or a minimal one with the analysis error: the run's results are kept
+    even when a fit cannot be made."""
+    from davinci_fluids.api import summarize
+
+    try:
+        return summarize(ds, config), None
+    except (DavinciError, ArithmeticError, ValueError) as exc:
+        summary = {"method": ds.attrs.get("method"), "status": ds.attrs.get("status"),
+                   "t_end": float(ds.time.values[-1]), "plugs": [],
+                   "analysis_error": f"{type(exc).__name__}: {exc}", "version": __version__}  # fmt: skip
+        return summary, str(exc)
+
+
+def _finish(sim, config, out: Path, args, resume_state=None, *, rerun: bool = True) -> int:
+    """Run (or only assemble) and write the outputs, the manifest last."""
+    from davinci_fluids.io.output import write_run
+
     started = time.perf_counter()
     failure = None
     try:
-        ds = sim.run(resume=resume_state) if resume_state is not None else sim.run()
+        if not rerun:  # the loop had finished: rebuild the outputs from its checkpoint
+            sim.state = resume_state
+            ds = sim.dataset()
+        elif resume_state is not None:
+            ds = sim.run(resume=resume_state)
+        else:
+            ds = sim.run()
     except SimulationError as exc:
         failure = exc
         ds = sim.dataset()
-    write_outputs(ds, out, summarize(ds, config), figures=config.output.figures)
+    summary, analysis_error = _summary(ds, config)
+    write_run(ds, out, summary, figures=config.output.figures)
     elapsed = time.perf_counter() - started
     status = ds.attrs.get("status", "complete")
     if failure is not None:
@@ -119,10 +141,97 @@ def _run(args) -> int:
             file=sys.stderr,
         )
         return 130
-    (out / CHECKPOINT_NAME).unlink(missing_ok=True)
+    if analysis_error is not None:
+        print(f"davinci: warning: the growth fits failed ({analysis_error}); the results are in "
+              f"{out}", file=sys.stderr)  # fmt: skip
     if not args.quiet:
         _print_summary(ds, out, elapsed)
     return 0
+
+
+def _run(args) -> int:
+    from davinci_fluids.api import build_simulation
+    from davinci_fluids.io.config import config_to_toml
+    from davinci_fluids.io.output import atomic_write_text
+    from davinci_fluids.io.rundir import RunLock, clear_previous_run, holds_run, prepare_directory
+    from davinci_fluids.simulation.checkpoint import CHECKPOINT_NAME
+
+    if args.resume:
+        if args.config:
+            raise ConfigError(
+                "--resume", "takes the config from DIR/config.toml; do not pass CONFIG too"
+            )
+        return _resume(args)
+    config = _load(args.config)
+    out = Path(args.out or config.output.dir)
+    # every object is built (and every profile evaluated) before anything on disk is touched
+    sim = build_simulation(config, checkpoint_dir=out, progress=False if args.quiet else None)
+    prepare_directory(out)
+    with RunLock(out):
+        present = holds_run(out)
+        if present and not args.overwrite:
+            if CHECKPOINT_NAME in present:
+                raise ConfigError(
+                    "--out",
+                    f"{out} holds an unfinished run's checkpoint; continue it with --resume {out} or pass --overwrite",
+                )
+            raise ConfigError(
+                "--out", f"{out} holds another run ({', '.join(present)}); pass --overwrite to "
+                "replace it, or choose another --out",
+            )  # fmt: skip
+        if args.overwrite:
+            clear_previous_run(out)
+        stored = out / CONFIG_NAME
+        own = args.config is not None and stored.exists() and stored.samefile(args.config)
+        if not own:  # the user's own config file is never rewritten
+            atomic_write_text(stored, config_to_toml(config))
+        return _finish(sim, config, out, args)
+
+
+def _resume(args) -> int:
+    from davinci_fluids.api import build_simulation, input_hashes
+    from davinci_fluids.io.config import config_to_toml, load_config
+    from davinci_fluids.io.rundir import RunLock, read_manifest
+    from davinci_fluids.simulation.checkpoint import CHECKPOINT_NAME, read_checkpoint
+
+    out = Path(args.resume)
+    if not out.is_dir():
+        raise ConfigError("--resume", f"{out} is not a run directory")
+    with RunLock(out):
+        if not (out / CHECKPOINT_NAME).exists():
+            manifest = read_manifest(out)
+            problems = manifest.verify(out) if manifest is not None else ["no manifest"]
+            if manifest is not None and not problems:
+                if manifest.status == "complete":
+                    print(f"{out}: run already complete", file=sys.stderr)
+                    return 0
+                print(f"davinci: error: the run in {out} failed; nothing to resume",
+                      file=sys.stderr)  # fmt: skip
+                return 1
+            raise ConfigError(
+                "--resume", f"{out} holds no checkpoint and no complete run ({'; '.join(problems)});"
+                " start it again with --overwrite",
+            )  # fmt: skip
+        checkpoint = read_checkpoint(out)
+        config = load_config(out / CONFIG_NAME)
+        if config_to_toml(config) != checkpoint.config:
+            raise ConfigError(
+                "--resume", f"{out / CONFIG_NAME} changed since the run started "
+                f"({_config_changes(checkpoint.config, config_to_toml(config))}); restore it, or "
+                "start again with --overwrite",
+            )  # fmt: skip
+        hashes = input_hashes(config)
+        for key in sorted(set(hashes) | set(checkpoint.inputs)):
+            if hashes.get(key) != checkpoint.inputs.get(key):
+                raise ConfigError(
+                    "--resume", f"the file of {key} changed since the run started; restore it, "
+                    "or start again with --overwrite",
+                )  # fmt: skip
+        sim = build_simulation(config, checkpoint_dir=out, progress=False if args.quiet else None)
+        if sim.__class__.__name__ == "FrontTrackingSimulation":
+            raise ConfigError("--resume", "front-tracking runs have no checkpoints; run again")
+        state = checkpoint.state
+        return _finish(sim, config, out, args, state, rerun=state.status != "complete")
 
 
 def _print_summary(ds, out: Path, elapsed: float) -> None:
@@ -148,21 +257,37 @@ def _print_summary(ds, out: Path, elapsed: float) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of the ``davinci`` command."""
+    """Entry point of the ``davinci`` command: one error boundary for every command."""
     args = _parser().parse_args(argv)
     try:
         if args.command == "validate":
             return _validate(args)
         return _run(args)
     except ConfigError as exc:
+        if args.debug:
+            raise
         print(f"davinci: error: {exc}", file=sys.stderr)
         return 2
     except DavinciError as exc:
+        if args.debug:
+            raise
         print(f"davinci: error: {exc}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         print("davinci: interrupted", file=sys.stderr)
         return 130
+    except OSError as exc:  # a full disk, a file that vanished: the run failed, not the input
+        if args.debug:
+            raise
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"davinci: error: {where}{exc.strerror or exc}", file=sys.stderr)
+        return 1
+    except Exception as exc:  # noqa: BLE001 - the promise is one line, never a traceback
+        if args.debug:
+            raise
+        print(f"davinci: error: internal error ({type(exc).__name__}: {exc}); rerun with "
+              "--debug for the traceback", file=sys.stderr)  # fmt: skip
+        return 1
 
 
 if __name__ == "__main__":  # pragma: no cover

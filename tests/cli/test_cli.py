@@ -52,7 +52,7 @@ def test_run_end_to_end(tmp_path):
         "config.toml",
     ):
         assert (out / name).stat().st_size > 0, name
-    assert not (out / "checkpoint.pkl").exists()  # removed once the run is complete
+    assert not (out / "checkpoint.npz").exists()  # removed once the run is complete
     with xr.open_dataset(out / "result.nc", engine="h5netcdf") as ds:
         assert ds.velocity.dims == ("time", "x") and ds.velocity.attrs["units"] == "m s-1"
         assert {"psi", "plug_id"} <= set(ds.data_vars)
@@ -175,7 +175,7 @@ def test_interrupt_then_resume_equals_uninterrupted(tmp_path):
     )  # fmt: skip
     deadline = time.time() + 60
     while (
-        not (part / "checkpoint.pkl").exists() and time.time() < deadline and proc.poll() is None
+        not (part / "checkpoint.npz").exists() and time.time() < deadline and proc.poll() is None
     ):
         time.sleep(0.01)
     proc.send_signal(signal.SIGINT)
@@ -204,10 +204,10 @@ def test_fresh_run_refuses_to_overwrite_an_unfinished_checkpoint(tmp_path):
     cfg = write(tmp_path, SMALL)
     out = tmp_path / "out"
     out.mkdir()
-    (out / "checkpoint.pkl").write_bytes(b"unfinished")
+    (out / "checkpoint.npz").write_bytes(b"unfinished")
     res = davinci("run", str(cfg), "--out", str(out))
     assert res.returncode == 2 and "--resume" in res.stderr
-    assert (out / "checkpoint.pkl").read_bytes() == b"unfinished"
+    assert (out / "checkpoint.npz").read_bytes() == b"unfinished"
 
 
 def test_default_run_is_the_papers_example(tmp_path):

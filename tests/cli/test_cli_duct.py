@@ -45,7 +45,7 @@ def test_duct_run_end_to_end(tmp_path):
     for name in ("result.nc", "plugs.csv", "summary.json", "velocity_maps.png",
                  "plug_growth.png", "config.toml"):  # fmt: skip
         assert (out / name).stat().st_size > 0, name
-    assert not (out / "checkpoint.pkl").exists()
+    assert not (out / "checkpoint.npz").exists()
     with xr.open_dataset(out / "result.nc", engine="h5netcdf") as ds:
         for var in ("velocity", "psi", "plug_id", "mask", "gap", "step_gap", "step_iterations"):
             assert var in ds, var

@@ -297,8 +297,44 @@ def _config_error(exc: ValidationError, model: type[BaseModel], prefix: tuple = 
     return ConfigError(key, f"{msg} (got {err.get('input')!r})")
 
 
-#: cross-table checks by kind (``check(config)`` raises ConfigError); the registry fills it
-CHECKS: dict[str, Any] = {}
+# --- cross-table rules of the built-in kinds ------------------------------------------------
+def check_exact(config: Config) -> None:
+    """Rules of the exact 1D kinds: no certificate settings."""
+    if config.run.tolerance is not None or config.run.max_iter is not None:
+        key = "tolerance" if config.run.tolerance is not None else "max_iter"
+        raise _KeyedError(
+            f"run.{key}", "only for geometry.kind = 'duct' (the channel's steps are exact)"
+        )
+
+
+def _check_one_wall(config: Config, kind: str, where: str) -> None:
+    if config.run.method != "grid":
+        raise _KeyedError("run.method", f"a {kind} is solved with method = 'grid' only")
+    if config.walls.left is not None or config.walls.right is not None:
+        raise _KeyedError("walls", f"a {kind} has one wall{where}: give type/friction/velocity")
+
+
+def check_pipe(config: Config) -> None:
+    check_exact(config)
+    _check_one_wall(config, "pipe", ", at r = radius")
+    if config.walls.type == "periodic":
+        raise _KeyedError("walls.type", "a pipe wall is 'free' or 'frictional'")
+
+
+def check_duct(config: Config) -> None:
+    _check_one_wall(config, "duct", "")
+    if config.walls.type == "periodic":
+        raise _KeyedError(
+            "walls.type",
+            "a duct wall is 'free' or 'frictional'; periodic rectangle edges are "
+            "geometry.periodic = [in_x, in_y]",
+        )
+
+
+
+#: cross-table checks by kind (``check(config)`` raises ``_KeyedError``); registered kinds add
+#: theirs (:func:`davinci_fluids.io.registry.register_kind`)
+CHECKS: dict[str, Any] = {"channel": check_exact, "pipe": check_pipe, "duct": check_duct}
 
 
 def parse_config(data: dict[str, Any]) -> Config:

@@ -13,6 +13,8 @@ from __future__ import annotations
 import json
 from typing import Any
 
+import numpy as np
+
 from davinci_fluids._version import __version__
 from davinci_fluids.analysis.growth import fit_growth, fit_growth_2d
 from davinci_fluids.analysis.section_records import plug_records
@@ -25,7 +27,9 @@ from davinci_fluids.io.config import (
     Config,
     DuctGeometry,
     PipeGeometry,
-    _KeyedError,
+    check_duct,
+    check_exact,
+    check_pipe,
 )
 from davinci_fluids.io.registry import Built, Kind, register_kind
 from davinci_fluids.model.material import DaVinciMaterial, Forcing
@@ -57,29 +61,6 @@ def _check_walls(config: Config, walls: tuple[Wall, ...]) -> None:
 
 
 # --- the channel and the pipe -------------------------------------------------------------
-def _check_exact(config: Config) -> None:
-    """Rules of the exact 1D kinds: no certificate settings."""
-    if config.run.tolerance is not None or config.run.max_iter is not None:
-        key = "tolerance" if config.run.tolerance is not None else "max_iter"
-        raise _KeyedError(
-            f"run.{key}", "only for geometry.kind = 'duct' (the channel's steps are exact)"
-        )
-
-
-def _check_one_wall(config: Config, kind: str, where: str) -> None:
-    if config.run.method != "grid":
-        raise _KeyedError("run.method", f"a {kind} is solved with method = 'grid' only")
-    if config.walls.left is not None or config.walls.right is not None:
-        raise _KeyedError("walls", f"a {kind} has one wall{where}: give type/friction/velocity")
-
-
-def _check_pipe(config: Config) -> None:
-    _check_exact(config)
-    _check_one_wall(config, "pipe", ", at r = radius")
-    if config.walls.type == "periodic":
-        raise _KeyedError("walls.type", "a pipe wall is 'free' or 'frictional'")
-
-
 def _channel_profiles(config: Config, material, forcing, channel: Channel) -> None:
     material.density_at(channel.faces)
     material.normal_stress_at(channel.faces)
@@ -145,10 +126,14 @@ def summarize_channel(ds, config: Config) -> dict[str, Any]:
     pipe = config.geometry.kind == "pipe"
     names = ("r", "x") if pipe else ("x",)
     v0 = as_profile(config.initial.resolved(config.geometry.kind), names, "initial.velocity")
+    # a pipe's profile is a function of the distance r ≥ 0 from the axis, even across it: a
+    # fit's finite-difference stencil at the axis reads v₀(|r|), never v₀ at r < 0
+    radial = (lambda x: np.abs(x)) if pipe else (lambda x: x)
     fits = fit_growth(
         rows, events,
-        initial=lambda x: v0(x=x, r=x), traction=material.traction_at,
-        density=material.density_at, domain=(channel.a, channel.b), dx=channel.dx,
+        initial=lambda x: v0(x=radial(x), r=radial(x)),
+        traction=lambda x: material.traction_at(radial(x)),
+        density=lambda x: material.density_at(radial(x)), domain=(channel.a, channel.b), dx=channel.dx,
         periodic=channel.periodic,
         free_ends=(not channel.left.has_friction, not channel.right.has_friction), axis=pipe,
     )  # fmt: skip
@@ -165,16 +150,6 @@ def summarize_channel(ds, config: Config) -> dict[str, Any]:
 
 
 # --- the duct -------------------------------------------------------------------------------
-def _check_duct(config: Config) -> None:
-    _check_one_wall(config, "duct", "")
-    if config.walls.type == "periodic":
-        raise _KeyedError(
-            "walls.type",
-            "a duct wall is 'free' or 'frictional'; periodic rectangle edges are "
-            "geometry.periodic = [in_x, in_y]",
-        )
-
-
 def build_duct_domain(config: Config) -> Duct:
     """The cross-section of a ``kind = "duct"`` config."""
     g = config.geometry
@@ -251,11 +226,11 @@ def summarize_duct(ds, config: Config) -> dict[str, Any]:
 
 KINDS_BUILD = {"channel": build_channel, "pipe": build_pipe, "duct": build_duct}
 
-register_kind(Kind("channel", ChannelGeometry, build_channel, "1 - x**2", _check_exact,
+register_kind(Kind("channel", ChannelGeometry, build_channel, "1 - x**2", check_exact,
                    summarize_channel, driver=_fronts), replace=True)  # fmt: skip
-register_kind(Kind("pipe", PipeGeometry, build_pipe, "1 - r**2", _check_pipe,
+register_kind(Kind("pipe", PipeGeometry, build_pipe, "1 - r**2", check_pipe,
                    summarize_channel), replace=True)  # fmt: skip
-register_kind(Kind("duct", DuctGeometry, build_duct, "1 - x**2 - y**2", _check_duct,
+register_kind(Kind("duct", DuctGeometry, build_duct, "1 - x**2 - y**2", check_duct,
                    summarize_duct), replace=True)  # fmt: skip
 
 __all__ = ["build_channel", "build_duct", "build_duct_domain", "build_pipe"]

@@ -1,8 +1,11 @@
 """Writing a run's products: result.nc, plugs.csv, summary.json and figures, atomically.
 
-Every file is written under a temporary name in the same directory and moved into place with
-:func:`os.replace`, so an interrupted write never leaves a truncated file, and an existing
-file is replaced only by a complete new one.
+Every file is written under a unique temporary name in the same directory (created
+exclusively by :func:`tempfile.mkstemp`, so no planted symlink is followed), fsynced, and moved
+into place with :func:`os.replace`: an interrupted write never leaves a truncated file, and an
+existing file is replaced only by a complete new one.  result.nc is first made in memory, so a
+full disk is an ordinary ``OSError`` on a plain write (HDF5 writing to a full disk can crash).
+:func:`write_run` writes the manifest last (:mod:`davinci_fluids.io.rundir`).
 """
 
 from __future__ import annotations
@@ -34,6 +37,8 @@ def atomic_write(path: Path, write: Callable[[Path], None]) -> None:
     tmp_path = Path(tmp)
     try:
         write(tmp_path)
+        with open(tmp_path, "rb+") as fh:  # on disk before it takes the real name
+            os.fsync(fh.fileno())
         # mkstemp creates 0600 files; give the result the usual permissions under the umask
         umask = os.umask(0)
         os.umask(umask)
@@ -49,8 +54,9 @@ def atomic_write_text(path: Path, text: str) -> None:
 
 
 def write_netcdf(ds: xr.Dataset, path: Path) -> None:
-    """result.nc through xarray's h5netcdf engine (NetCDF-4)."""
-    atomic_write(path, lambda p: ds.to_netcdf(p, engine="h5netcdf"))
+    """result.nc through xarray's h5netcdf engine (NetCDF-4), built in memory first."""
+    data = ds.to_netcdf(engine="h5netcdf")
+    atomic_write(path, lambda p: p.write_bytes(data))
 
 
 def plug_table_csv(ds: xr.Dataset) -> str:
@@ -92,4 +98,24 @@ def write_outputs(
         for name, draw in figure_files(ds, summary["plugs"]).items():
             atomic_write(out / name, draw)
             written.append(out / name)
+    return written
+
+
+def write_run(
+    ds: xr.Dataset, out_dir: str | os.PathLike, summary: dict[str, Any], *, figures: bool = True
+) -> list[Path]:
+    """Every output, then the manifest that says the run is finished (written last), then
+    the checkpoint removed: the lifecycle of :mod:`davinci_fluids.io.rundir`."""
+    from davinci_fluids.io.rundir import write_manifest
+    from davinci_fluids.simulation.checkpoint import CHECKPOINT_NAME, fsync_directory
+
+    out = Path(out_dir)
+    written = write_outputs(ds, out, summary, figures=figures)
+    status = str(ds.attrs.get("status", "complete"))
+    if status == "complete" or status.startswith("failed"):
+        # a finished run (complete, or failed for good): the manifest marks it final
+        write_manifest(out, "complete" if status == "complete" else "failed", written,
+                       atomic_write_text)  # fmt: skip
+        (out / CHECKPOINT_NAME).unlink(missing_ok=True)
+        fsync_directory(out)
     return written

@@ -80,6 +80,8 @@ class Simulation:
         Python carries the same provenance as one made from a config file.
     trackers
         Extra trackers, run after the default ones and the stepper's diagnostics.
+    input_hashes
+        SHA-256 of the run's input files (masks) by config key, stored in checkpoints.
     """
 
     def __init__(
@@ -95,6 +97,7 @@ class Simulation:
         progress: bool | None = None,
         provenance: dict[str, Any] | None = None,
         trackers: Sequence[Tracker] = (),
+        input_hashes: dict[str, str] | None = None,
     ) -> None:
         self.solver = solver
         self.times = snapshot_times(t_end, snapshots)
@@ -111,6 +114,8 @@ class Simulation:
         self.checkpoint_schedule = IterationInterval(self.checkpoint_every)
         self.progress = progress
         self.provenance = dict(provenance or {})
+        #: SHA-256 of each input file by config key (checked when a checkpoint is resumed)
+        self.input_hashes: dict[str, str] = dict(input_hashes or {})
         self.trackers: list[Tracker] = default_trackers()
         for name in getattr(solver, "diagnostics", ()):
             if name not in DIAGNOSTICS:
@@ -153,7 +158,10 @@ class Simulation:
     def _checkpoint(self, state: LoopState) -> None:
         if self.checkpoint_dir is not None:
             state.solver_state = self.solver.get_state()
-            write_checkpoint(state, self.checkpoint_dir)
+            write_checkpoint(
+                state, self.checkpoint_dir, config=self.provenance.get("config", ""),
+                inputs=self.input_hashes,
+            )  # fmt: skip
 
     def run(self, resume: LoopState | None = None) -> xr.Dataset:
         """Integrate to t_end (or until interrupted) and return the results Dataset.
@@ -197,6 +205,14 @@ class Simulation:
         except SimulationError as exc:  # e.g. a gap that cannot be certified
             state.status = f"failed at t = {state.t:.6g}: {exc}"
             raise SimulationError(f"{exc}; the last good snapshot is kept") from None
+        except (ArithmeticError, ValueError, MemoryError) as exc:
+            # a state the step cannot take (e.g. data that overflowed to inf): the run failed
+            # here, and what it had reached so far is still a result
+            state.status = f"failed at t = {state.t:.6g}: {type(exc).__name__}: {exc}"
+            raise SimulationError(
+                f"the step from t = {state.t:.6g} (dt = {dt:.3g}) failed: {exc}; the last "
+                "good snapshot is kept"
+            ) from None
         if not all_finite(report.velocity):
             state.status = f"failed at t = {state.t:.6g}: non-finite velocity"
             raise SimulationError(

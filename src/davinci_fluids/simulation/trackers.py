@@ -26,6 +26,7 @@ import xarray as xr
 
 from davinci_fluids.analysis.budgets import Budget, budget_variables
 from davinci_fluids.fields import copy_state
+from davinci_fluids.simulation.checkpoint import register_record_type
 from davinci_fluids.simulation.schedules import AtSnapshots, EveryStep, Schedule
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -78,6 +79,7 @@ class Tracker:
         return Contribution()
 
 
+@register_record_type
 @dataclass
 class SnapshotRecord:
     """What the loop keeps at each output time: the state, and each array term of the step
@@ -118,6 +120,7 @@ class SnapshotTracker(Tracker):
         record.append(step.t, step.report.velocity, step.dt, arrays)
 
 
+@register_record_type
 @dataclass
 class BudgetRecord:
     """The running budget, its value at t = 0, and its samples at output times."""
@@ -125,6 +128,9 @@ class BudgetRecord:
     budget: Budget
     initial: Budget
     samples: list[dict[str, float]] = field(default_factory=list)
+
+
+register_record_type(Budget)
 
 
 class BudgetTracker(Tracker):
