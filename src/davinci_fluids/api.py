@@ -56,9 +56,19 @@ def build_simulation(
     *,
     checkpoint_dir: str | Path | None = None,
     progress: bool | None = None,
+    max_memory: float | None = None,
+    max_steps: float | None = None,
 ) -> Simulation | FrontTrackingSimulation:
-    """A ready-to-run simulation from a config (a :class:`Config` or a dict as in TOML)."""
+    """A ready-to-run simulation from a config (a :class:`Config` or a dict as in TOML).
+
+    The run's size is estimated from the config first, and a run above ``max_memory`` [bytes;
+    default half the physical memory] or ``max_steps`` [default 10⁸] is refused before
+    anything is allocated (:mod:`davinci_fluids.io.resources`).
+    """
+    from davinci_fluids.io.resources import check
+
     config = _config(config)
+    check(config, max_memory=max_memory, max_steps=max_steps)
     kind = kind_of(config)
     built = kind.build(config)
     hashes = input_hashes(config)

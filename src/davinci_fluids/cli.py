@@ -42,7 +42,22 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--quiet", action="store_true", help="no progress bar or summary")
     v = sub.add_parser("validate", help="check a config without running it")
     v.add_argument("config")
+    for parser in (r, v):
+        parser.add_argument(
+            "--max-memory",
+            type=float,
+            metavar="GIB",
+            help="largest estimated memory of a run (default: half of RAM)",
+        )
+        parser.add_argument("--max-steps", type=float, metavar="N",
+                            help="largest number of steps of a run (default: 1e8)")  # fmt: skip
     return p
+
+
+def _limits(args) -> dict[str, float | None]:
+    """The resource limits the flags set (None: the defaults of io.resources)."""
+    gib = args.max_memory
+    return {"max_memory": None if gib is None else gib * 2**30, "max_steps": args.max_steps}
 
 
 def _default_config_text() -> str:
@@ -63,7 +78,7 @@ def _validate(args) -> int:
     from davinci_fluids.api import build, build_simulation
 
     config = _load(args.config)
-    build_simulation(config)  # builds every object: profiles evaluated, solver checks
+    build_simulation(config, **_limits(args))  # every object built, profiles evaluated
     print(
         f"{args.config}: valid ({build(config).description}, method {config.run.method}, "
         f"t_end {config.run.t_end:g} s)"
@@ -165,7 +180,9 @@ def _run(args) -> int:
     config = _load(args.config)
     out = Path(args.out or config.output.dir)
     # every object is built (and every profile evaluated) before anything on disk is touched
-    sim = build_simulation(config, checkpoint_dir=out, progress=False if args.quiet else None)
+    sim = build_simulation(
+        config, checkpoint_dir=out, progress=False if args.quiet else None, **_limits(args)
+    )
     prepare_directory(out)
     with RunLock(out):
         present = holds_run(out)
@@ -227,7 +244,9 @@ def _resume(args) -> int:
                     "--resume", f"the file of {key} changed since the run started; restore it, "
                     "or start again with --overwrite",
                 )  # fmt: skip
-        sim = build_simulation(config, checkpoint_dir=out, progress=False if args.quiet else None)
+        sim = build_simulation(
+            config, checkpoint_dir=out, progress=False if args.quiet else None, **_limits(args)
+        )
         if sim.__class__.__name__ == "FrontTrackingSimulation":
             raise ConfigError("--resume", "front-tracking runs have no checkpoints; run again")
         state = checkpoint.state

@@ -331,7 +331,6 @@ def check_duct(config: Config) -> None:
         )
 
 
-
 #: cross-table checks by kind (``check(config)`` raises ``_KeyedError``); registered kinds add
 #: theirs (:func:`davinci_fluids.io.registry.register_kind`)
 CHECKS: dict[str, Any] = {"channel": check_exact, "pipe": check_pipe, "duct": check_duct}
