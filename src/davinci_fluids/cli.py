@@ -11,6 +11,7 @@ one).  The run directory's lifecycle (lock, manifest last, resume) is
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 import time
 from importlib import resources
@@ -278,10 +279,17 @@ def _print_summary(ds, out: Path, elapsed: float) -> None:
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``davinci`` command: one error boundary for every command."""
     args = _parser().parse_args(argv)
+    # SIGTERM outside the time loop (which stops cleanly on it) is a Ctrl-C: one line, 130
+    previous = _terminate_as_interrupt()
     try:
-        if args.command == "validate":
-            return _validate(args)
-        return _run(args)
+        import numpy as np
+
+        # floating-point overflow is checked where it matters (the state, the budgets) and
+        # reported in one line; numpy's own warnings would break that promise
+        with np.errstate(all="ignore"):
+            if args.command == "validate":
+                return _validate(args)
+            return _run(args)
     except ConfigError as exc:
         if args.debug:
             raise
@@ -307,6 +315,22 @@ def main(argv: list[str] | None = None) -> int:
         print(f"davinci: error: internal error ({type(exc).__name__}: {exc}); rerun with "
               "--debug for the traceback", file=sys.stderr)  # fmt: skip
         return 1
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _terminate_as_interrupt():
+    """Raise KeyboardInterrupt on SIGTERM; returns the previous handler (None off the main
+    thread, where signals cannot be set)."""
+
+    def interrupt(signum, frame):
+        raise KeyboardInterrupt
+
+    try:
+        return signal.signal(signal.SIGTERM, interrupt)
+    except ValueError:
+        return None
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -44,6 +44,7 @@ class Channel:
             )
         if (self.left.type == "periodic") != (self.right.type == "periodic"):
             raise ConfigError("walls", "periodic ends must be set on both walls, or on neither")
+        _ = self.grid  # the grid's own checks (cells resolvable in double precision) now
 
     @property
     def periodic(self) -> bool:

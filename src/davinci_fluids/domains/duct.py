@@ -52,21 +52,34 @@ def load_mask(path: str | Path) -> np.ndarray:
     the first array row the smallest y.
     """
     path = Path(path)
-    if not path.exists():
-        raise ConfigError("geometry.mask", f"file not found: {path}")
-    if path.suffix.lower() == ".npy":
-        mask = np.load(path, allow_pickle=False)
-    elif path.suffix.lower() == ".png":
-        import matplotlib.image
+    if not path.is_file():
+        what = "is not a file" if path.exists() else "file not found"
+        raise ConfigError("geometry.mask", f"{what}: {path}")
+    try:
+        if path.suffix.lower() == ".npy":
+            mask = np.load(path, allow_pickle=False)
+        elif path.suffix.lower() == ".png":
+            import matplotlib.image
 
-        img = np.asarray(matplotlib.image.imread(path), dtype=float)
-        grey = img[..., :3].mean(axis=-1) if img.ndim == 3 else img
-        mask = grey[::-1] > 0.5
-    else:
-        raise ConfigError("geometry.mask", f"must be a .npy or .png file, got {path.name}")
+            img = np.asarray(matplotlib.image.imread(path), dtype=float)
+            grey = img[..., :3].mean(axis=-1) if img.ndim == 3 else img
+            mask = grey[::-1] > 0.5
+        else:
+            raise ConfigError("geometry.mask", f"must be a .npy or .png file, got {path.name}")
+    except ConfigError:
+        raise
+    except (OSError, ValueError, SyntaxError, EOFError) as exc:  # not an image, an object array
+        raise ConfigError("geometry.mask", f"cannot read {path}: {exc}") from None
     mask = np.asarray(mask)
     if mask.ndim != 2:
         raise ConfigError("geometry.mask", f"must be a 2D array, got shape {mask.shape}")
+    if mask.dtype != bool:
+        # a float or NaN array is not a mask: "inside" must not depend on a silent cast
+        if mask.dtype.kind not in "iu" or not np.isin(mask, (0, 1)).all():
+            raise ConfigError(
+                "geometry.mask",
+                f"a .npy mask holds booleans or 0/1 integers, got {mask.dtype} values",
+            )
     return mask.astype(bool)
 
 
@@ -169,6 +182,8 @@ class Duct:
             )
         nx, ny = _cells(cells)
         cx, cy = (float(c) for c in center)
+        if not (np.isfinite(cx) and np.isfinite(cy)):
+            raise ConfigError("geometry.center", f"must be two finite numbers, got {center!r}")
         x, y = (cx - radius, cx + radius), (cy - radius, cy + radius)
         xc = x[0] + (np.arange(nx) + 0.5) * (2 * radius / nx)
         yc = y[0] + (np.arange(ny) + 0.5) * (2 * radius / ny)

@@ -100,6 +100,18 @@ class Grid:
                     self.key, f"must be integers >= {MIN_CELLS}, got {list(self.shape)}"
                 )
         object.__setattr__(self, "shape", tuple(int(c) for c in self.shape))
+        for name, lo, hi, cells in zip(self.axes, self.lower, self.upper, self.shape, strict=True):
+            # cells must be told apart in double precision: an extent that does not overflow,
+            # and a width above 1e-12 of the coordinates' size and above the smallest normals
+            width = (hi - lo) / cells
+            size = max(abs(lo), abs(hi))
+            tiny = np.finfo(float).tiny / np.finfo(float).eps
+            if not (np.isfinite(hi - lo) and width > 1e-12 * size and width > tiny):
+                raise ConfigError(
+                    f"geometry.{name}", f"[{lo}, {hi}] in {cells} cells cannot be resolved in "
+                    "double precision (cells of width 1e-12 of the coordinates or more, and "
+                    "an extent below 1.8e308)",
+                )  # fmt: skip
         periodic = (False,) * n if self.periodic is None else tuple(bool(p) for p in self.periodic)
         if len(periodic) != n:
             raise ValueError("periodic must have one entry per axis")

@@ -36,8 +36,30 @@ class _KeyedError(ValueError):
         super().__init__(message)
 
 
+def _admits_bool(annotation: Any) -> bool:
+    """Whether a field's type names ``bool`` (anywhere in a union or a tuple)."""
+    if annotation is bool:
+        return True
+    return any(_admits_bool(a) for a in getattr(annotation, "__args__", ()))
+
+
+def _has_bool(value: Any) -> bool:
+    return isinstance(value, bool) or (
+        isinstance(value, list | tuple) and any(isinstance(v, bool) for v in value)
+    )
+
+
 class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", strict=False, frozen=True)
+
+    @field_validator("*", mode="before")
+    @classmethod
+    def _no_bool_as_number(cls, value: Any, info: Any) -> Any:
+        # pydantic's lax mode reads true as 1.0: a boolean is never a number or a profile here
+        field = cls.model_fields.get(info.field_name)
+        if field is not None and _has_bool(value) and not _admits_bool(field.annotation):
+            raise ValueError("must be a number or a string, not a boolean")
+        return value
 
 
 class MaterialConfig(_Strict):
@@ -370,19 +392,39 @@ def parse_config(data: dict[str, Any]) -> Config:
     return config
 
 
+#: largest config file read [bytes]: configs are a few hundred bytes; this bounds what a device
+#: file or a wrong path can make us read
+MAX_CONFIG_BYTES = 1 << 20
+
+
 def load_config(path: str | Path) -> Config:
-    """Read and validate a TOML config file."""
+    """Read and validate a TOML config file (a regular UTF-8 file of at most 1 MiB)."""
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        if not path.exists():
+            raise FileNotFoundError
+        if not path.is_file():
+            raise ConfigError("CONFIG", f"{path} is not a regular file")
+        with open(path, "rb") as fh:
+            raw = fh.read(MAX_CONFIG_BYTES + 1)
     except FileNotFoundError:
         raise ConfigError("CONFIG", f"file not found: {path}") from None
     except OSError as exc:
         raise ConfigError("CONFIG", f"cannot read {path}: {exc.strerror}") from None
+    if len(raw) > MAX_CONFIG_BYTES:
+        raise ConfigError("CONFIG", f"{path} is larger than {MAX_CONFIG_BYTES} bytes")
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ConfigError(
+            "CONFIG", f"{path} is not UTF-8 text ({exc.reason} at byte {exc.start})"
+        ) from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError("CONFIG", f"{path} is not valid TOML: {exc}") from None
+    except RecursionError:
+        raise ConfigError("CONFIG", f"{path} nests tables or arrays too deeply") from None
     geometry = data.get("geometry")
     if isinstance(geometry, dict) and isinstance(geometry.get("mask"), str):
         # a mask file is found next to the config that names it, not in the working directory

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import time
 from bisect import bisect_left
 from dataclasses import dataclass, field
@@ -46,6 +47,21 @@ _NEWTON_MIN_GAP = 200
 _NEWTON_LADDER = 20
 _EMPTY3 = np.zeros((4, 1, 1))
 _EMPTY2 = np.zeros((1, 1))
+# Scale (docs/tv2d.md, "Scale").  A problem whose velocity scale (max |w|, and |V| on cells
+# with a frictional wall) and mass scale (max m) both lie in [2^-_SAFE_EXP, 2^_SAFE_EXP] is
+# solved as given, bitwise as before.  There the energy scale s²M lies within 2^±600, so the
+# absolute 1e-300 (≈ 2^-997) guards sit at most 2^-397 of it, and squares of velocity
+# differences down to 2^-300·s are normal numbers.  Any other problem is first divided by
+# exact powers of two (u, w, V by s; m by M; λ, c_w and the dual by s·M), solved, and
+# multiplied back, so that the certificate is the same at every scale.
+_SAFE_EXP = 200
+# the underflow check of a certificate (_underflow_bound): a nonzero factor below _SMALL can
+# make a product of up to three factors subnormal; a radius below _SMALL_RADIUS can leave the
+# projected dual infeasible by more than its relative rounding (its norm's squares underflow)
+_SMALL = 2.0**-340
+_SMALL_RADIUS = 2.0**-480
+# the most of the tolerance that underflow may hide in a certified gap
+_UNDERFLOW_SHARE = 0.125
 
 
 @dataclass
@@ -417,17 +433,36 @@ def tv2d(
     elif newton and scheme != "iso":
         raise ValueError(f"newton refinement is implemented for scheme='iso' only, not {scheme!r}")
     s = _Setup(w, lam, mass, mask, wall_weight, wall_value, scheme, periodic, threads)
+    opts = dict(tol=tol, max_iter=int(max_iter), check_every=int(check_every), polish=polish,
+                newton=bool(newton), multilevel=multilevel, coarse_tol=coarse_tol)  # fmt: skip
+    e_s, e_m = _scale_exponents(*_scales(s))
+    if e_s == 0 and e_m == 0:
+        # the safe range: the problem is solved as given (bitwise as before the rescaling)
+        q0 = None if dual0 is None else s.sanitize_dual(dual0)
+        u, info = _solve(s, q0, **opts)
+    else:
+        u, info = _solve_scaled(s, e_s, e_m, dual0, **opts)
+    out = np.where(s.inside_bool, u, np.asarray(w, dtype=np.float64))
+    info.seconds = time.perf_counter() - start
+    return out, info
+
+
+def _solve(s: _Setup, q0: np.ndarray | None, *, tol: float, max_iter: int, check_every: int,
+           polish: bool, newton: bool, multilevel: bool,
+           coarse_tol: float) -> tuple[np.ndarray, TV2DInfo]:  # fmt: skip
+    """The certified solve of the set-up problem from the feasible dual ``q0`` (``None``: a
+    cold start); returns ``(u, info)`` in the units of ``s``."""
     levels = coarse_work = 0
-    if dual0 is not None:
-        q = s.sanitize_dual(dual0)
+    if q0 is not None:
+        q = q0
     elif multilevel:
-        q, levels, coarse_work = _multilevel_start(s, max(tol, coarse_tol), int(check_every))
+        q, levels, coarse_work = _multilevel_start(s, max(tol, coarse_tol), check_every)
     else:
         q = np.zeros((s.ndual, *s.shape))
-    run = _iterate(s, q, tol, int(max_iter), int(check_every), polish, newton=bool(newton))
+    run = _iterate(s, q, tol, max_iter, check_every, polish, newton=newton)
     info = TV2DInfo(
         gap=run.rel, gap_abs=run.local, primal=run.primal, iterations=run.it,
-        converged=run.converged, message=run.message, dual=run.q, scheme=scheme,
+        converged=run.converged, message=run.message, dual=run.q, scheme=s.scheme,
         levels=levels, coarse_work=coarse_work, newton_steps=run.newton_steps,
         newton_cells=run.newton_cells,
     )  # fmt: skip
@@ -437,9 +472,187 @@ def tv2d(
         info.gap = run.polished.rel  # the certified gap of the returned pair
     elif run.converged and polish:
         _polish(s, u, run.q, tol, info)
-    out = np.where(s.inside_bool, u, np.asarray(w, dtype=np.float64))
-    info.seconds = time.perf_counter() - start
-    return out, info
+    if info.converged:
+        _check_underflow(s, u, info, tol)
+    return u, info
+
+
+# --------------------------------------------------------------------------- scale
+def _scales(s: _Setup) -> tuple[float, float]:
+    """(velocity scale, mass scale) of a set-up problem: ``max |w|`` over the inside cells and
+    ``max |V|`` over those with a frictional wall face (the minimiser lies between the
+    extremes of these, so ``max |u*|`` is at most the velocity scale), and ``max m``."""
+    inside = s.inside_bool
+    v = float(np.abs(s.w[inside]).max())
+    if s.walls:
+        walled = inside & np.any(s.cw > 0, axis=0)
+        if walled.any():
+            v = max(v, float(np.abs(s.vw[walled]).max()))
+    return v, float(s.mass[inside].max())
+
+
+def _scale_exponents(velocity: float, mass: float) -> tuple[int, int]:
+    """Exponents ``(e_s, e_m)`` of the powers of two that normalise a problem.
+
+    ``(0, 0)`` when the velocity scale (0 or in ``[2^-200, 2^200]``) and the mass scale (in
+    that range) are safe: the problem is solved as given.  Otherwise ``velocity / 2^e_s`` and
+    ``mass / 2^e_m`` lie in ``[1/2, 1)`` (``e_s = 0`` for a zero velocity scale).
+    """
+    lo, hi = math.ldexp(1.0, -_SAFE_EXP), math.ldexp(1.0, _SAFE_EXP)
+    if (velocity == 0.0 or lo <= velocity <= hi) and lo <= mass <= hi:
+        return 0, 0
+    e_s = math.frexp(velocity)[1] if velocity > 0.0 else 0
+    return e_s, math.frexp(mass)[1]
+
+
+def _solve_scaled(s: _Setup, e_s: int, e_m: int, dual0: np.ndarray | None,
+                  **opts) -> tuple[np.ndarray, TV2DInfo]:  # fmt: skip
+    """Solve ``s`` divided by exact powers of two, and return the answer in its units.
+
+    The problem is invariant under ``u, w, V → ·/s`` with ``λ, c_w → ·/s`` (the TV and wall
+    terms are positively homogeneous, P → P/s²) and under ``m, λ, c_w → ·/M`` (P → P/M).  So
+    with ``s = 2^e_s`` and ``M = 2^e_m``: ``u = s·u'``, the dual ``q = s·M·q'`` (it has the
+    units of λ), ``gap_abs`` and ``primal`` ``= s²·M·(·)'``, and the relative gap, the
+    iterations and the plugs are those of the scaled problem.  Multiplying by powers of two is
+    exact barring overflow and underflow, which the checks here and :func:`_check_underflow`
+    turn into ``converged=False``.
+    """
+    inside = s.inside_bool
+    e_q = -(e_s + e_m)  # λ, c_w and the dual
+    with np.errstate(over="ignore", under="ignore"):
+        # cells outside the mask carry no term: placeholders there (mass 1, no friction) keep
+        # their values from overflowing or underflowing the checks
+        w = np.ldexp(s.w, -e_s)
+        lam = np.where(inside, np.ldexp(s.lam, e_q), 0.0)
+        mass = np.where(inside, np.ldexp(s.mass, -e_m), 1.0)
+        ww = vw = None
+        if s.walls:
+            ww = np.where(inside, np.ldexp(s.ww, e_q), 0.0)
+            vw = np.ldexp(s.vw, -e_s)
+    units = f"velocities × 2^{-e_s}, masses × 2^{-e_m}, friction × 2^{e_q}"
+    why = None
+    if not (np.all(np.isfinite(lam)) and (ww is None or np.all(np.isfinite(ww)))):
+        why = ("the friction weights overflow float64 relative to mass × velocity (λ/(m|w|) "
+               "exceeds 2^1024)")  # fmt: skip
+    elif mass[inside].min() < np.finfo(np.float64).tiny:
+        why = "the mass ratio max m / min m exceeds the float64 range (2^1022)"
+    if why is not None:
+        return s.w.copy(), _refused(s, f"not converged: cannot certify in float64: {why} "
+                                       f"(normalised: {units})")  # fmt: skip
+    t = _Setup(w, lam, mass, inside, ww, vw, s.scheme, s.periodic, s.threads)
+    q0 = None
+    if dual0 is not None:
+        q0 = np.asarray(dual0, dtype=np.float64)
+        if np.all(np.isfinite(q0)):  # else sanitize_dual refuses it as before
+            # every feasible entry is within the largest weight: clipping to it first keeps
+            # the scaled entries finite and changes no feasible dual
+            bound = float(np.max(s.lam[inside], initial=0.0))
+            if s.walls:
+                bound = max(bound, float(s.cw.max()))
+            with np.errstate(under="ignore"):
+                q0 = np.ldexp(np.clip(q0, -bound, bound), e_q)
+        q0 = t.sanitize_dual(q0)
+    u, info = _solve(t, q0, **opts)
+    e_p = 2 * e_s + e_m  # energies
+    with np.errstate(over="ignore", under="ignore"):
+        u = np.ldexp(u, e_s)
+        info.dual = np.ldexp(info.dual, -e_q)
+        # in the problem's units energies may lie outside float64 (read inf, or 0); the
+        # relative gap is the scale-free certificate
+        info.gap_abs = float(np.ldexp(info.gap_abs, e_p))
+        info.primal = float(np.ldexp(info.primal, e_p))
+    info.message += f"; solved normalised ({units})"
+    return u, info
+
+
+def _refused(s: _Setup, message: str) -> TV2DInfo:
+    """The info of a problem that cannot be certified: nothing was solved."""
+    return TV2DInfo(gap=np.inf, gap_abs=np.inf, primal=np.nan, iterations=0, converged=False,
+                    message=message, dual=np.zeros((s.ndual, *s.shape)),
+                    scheme=s.scheme)  # fmt: skip
+
+
+def _underflow_bound(s: _Setup, u: np.ndarray, q: np.ndarray,
+                     allowed: float) -> tuple[float, int, int]:  # fmt: skip
+    """How much of the gap of ``(u, q)`` float64 underflow can hide, in the units of ``s``.
+
+    Rounding of normal numbers is relative (and is what limits the tolerance); underflow is
+    absolute, and it matters where terms are tiny next to the data, at any scale.  Per TV
+    group: a norm whose squares are subnormal is off by at most √(4·2^-1075) < 2^-536, times
+    the radius; a radius below 2^-480 leaves the projected dual infeasible by up to 2^-536,
+    which weak duality pays with ``‖(Ku* − b)_g‖ ≤ 8 max |u*|``.  Per cell: a product (of up
+    to three factors, the mass one of them) that underflows loses at most
+    ``(m + 1)·2^-1021``, and 16 such products cover every scheme, walls included.  The bound
+    uses 2^-530 for 2^-536 (the constants need not be sharp).
+
+    The quick bound counts every cell.  Only when it exceeds ``allowed`` are the cells that
+    can underflow counted: those where a nonzero velocity factor (a difference across an
+    interior face, ``u − w``, ``u − V``) is below 2^-340 — above it every product of up to
+    three factors is a normal number — or a weight (the mass, the radius, a wall weight) or a
+    dual entry is, next to a nonzero velocity factor; and those whose radius is in
+    (0, 2^-480) with a nonzero dual.  Returns ``(bound, small cells, small-radius cells)`` (the
+    counts are -1 when the quick bound was enough).
+    """
+    inside = s.inside_bool
+    groups = 4 if s.scheme == "sym4" else 1  # sym4 has four groups of radius λ/4 per cell
+    r_max = float(s.radius.max())
+    v_max = max(float(np.abs(u[inside]).max()), float(np.abs(s.w[inside]).max()))
+    if s.walls:
+        v_max = max(v_max, float(np.abs(s.vw[inside]).max()))
+    per_norm = groups * math.ldexp(r_max, -530)
+    per_radius = groups * math.ldexp(v_max, -530)
+    per_cell = math.ldexp(16.0 * (float(s.mass[inside].max()) + 1.0), -1021)
+    n = int(inside.sum())
+    bound = n * (per_norm + per_radius + per_cell)
+    if bound <= allowed:
+        return bound, -1, -1
+
+    def small(a):
+        return (a != 0) & (np.abs(a) < _SMALL)
+
+    # velocity factors: a small one underflows its own products (squares included)
+    e = u - s.w
+    bad = small(e)
+    moving = e != 0  # a weight (m, λ, c_w) or dual entry multiplies only nonzero ones here
+    for axis, faces in ((0, s.fx), (1, s.fy)):
+        # the face from each cell to its successor along the axis (wrapped; faces that are
+        # not interior are 0 in the face mask); both of its cells use the difference
+        d = np.roll(u, -1, axis=axis) - u
+        d_small = (faces > 0) & small(d)
+        d_moving = (faces > 0) & (d != 0)
+        bad |= d_small | np.roll(d_small, 1, axis=axis)
+        moving |= d_moving | np.roll(d_moving, 1, axis=axis)
+    weights = small(s.mass) | small(s.radius) | np.any(small(q), axis=0)
+    if s.walls:
+        slip = np.any(s.cw > 0, axis=0) & (u != s.vw)
+        bad |= np.any(s.cw > 0, axis=0) & small(u - s.vw)
+        moving |= slip
+        weights |= np.any(small(s.cw), axis=0)
+    bad |= weights & moving
+    n_small = int(np.sum(bad & inside))
+    # a group whose dual is 0 is feasible whatever its radius
+    tiny_radius = (s.radius > 0) & (s.radius < _SMALL_RADIUS) & np.any(q[: s.ncomp] != 0, axis=0)
+    n_radius = int(np.sum(tiny_radius & inside))
+    return n_small * (per_norm + per_cell) + n_radius * per_radius, n_small, n_radius
+
+
+def _check_underflow(s: _Setup, u: np.ndarray, info: TV2DInfo, tol: float) -> None:
+    """Withdraw a certificate that float64 underflow could have faked (see
+    :func:`_underflow_bound`): the part of the gap that underflow can hide must stay below an
+    eighth of ``tol`` times the gap's denominator ``max(|P|, 1e-300)``."""
+    denominator = max(abs(info.primal), _TINY)
+    bound, n_small, n_radius = _underflow_bound(s, u, info.dual,
+                                                _UNDERFLOW_SHARE * tol * denominator)  # fmt: skip
+    if bound <= _UNDERFLOW_SHARE * tol * denominator:
+        return
+    info.converged = False
+    info.message = (
+        f"not converged: cannot certify in float64 ({info.message}): underflow can hide up to "
+        f"{bound / denominator:.1e} of relative gap (more than {_UNDERFLOW_SHARE} × tol "
+        f"{tol:.1e}), on {n_small} cells whose velocity differences or dual entries are below "
+        f"2^-340 of the data scale and {n_radius} with friction below 2^-480 of it: the "
+        f"data's dynamic range exceeds what float64 resolves"
+    )
 
 
 @dataclass
@@ -510,6 +723,13 @@ def _iterate(s: _Setup, q: np.ndarray, tol: float, max_iter: int, check_every: i
         hist_best.append(best)
         if trace is not None:
             trace.append((it, rel))
+        if not math.isfinite(rel):
+            # an overflow (the weights or the dual beyond float64): no iteration recovers
+            message = (
+                f"not converged: cannot certify in float64: the duality gap is {rel} after "
+                f"{it} iterations (an overflow of the terms)"
+            )
+            break
         if rel <= tol:
             converged = True
             message = f"converged: relative gap {rel:.3e} <= tol {tol:.1e} in {it} iterations"

@@ -229,10 +229,15 @@ class Simulation:
             t_new = float(self.times[state.interval]) + state.step_in_interval * dt
         context = StepContext(before, report, t_new, dt, state.t, state.steps_done, at_snapshot)
         for tracker in self.trackers:
-            if tracker.schedule(
+            fire = tracker.schedule(
                 steps_done=state.steps_done, t=t_new, dt=dt, at_snapshot=at_snapshot
-            ):
-                tracker.handle(self, state, context, state.records[tracker.name])
+            )
+            if fire:
+                try:
+                    tracker.handle(self, state, context, state.records[tracker.name])
+                except SimulationError as exc:  # a diagnostic that cannot go on (overflow)
+                    state.status = f"failed at t = {state.t:.6g}: {exc}"
+                    raise SimulationError(f"{exc}; the last good snapshot is kept") from None
         state.velocity = report.velocity
         state.t = t_new
         bar.update(1)

@@ -25,6 +25,7 @@ import numpy as np
 import xarray as xr
 
 from davinci_fluids.analysis.budgets import Budget, budget_variables
+from davinci_fluids.errors import SimulationError
 from davinci_fluids.fields import copy_state
 from davinci_fluids.simulation.checkpoint import register_record_type
 from davinci_fluids.simulation.schedules import AtSnapshots, EveryStep, Schedule
@@ -149,6 +150,13 @@ class BudgetTracker(Tracker):
         # which may differ from the plan's t by rounding): the budget must see the same walls
         increment = solver.budget_increment(step.before, step.report, step.t_start + step.dt)
         record.budget.add(step.report.velocity, solver.mass, increment)
+        values = record.budget.as_dict()
+        if not all(np.isfinite(v) for v in values.values()):
+            bad = ", ".join(k for k, v in values.items() if not np.isfinite(v))
+            raise SimulationError(
+                f"the budgets overflowed double precision after the step to t = {step.t:.6g} "
+                f"({bad}): the state's magnitude is out of range"
+            )
         if step.at_snapshot:
             record.samples.append(record.budget.as_dict())
 

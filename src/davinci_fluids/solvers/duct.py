@@ -40,7 +40,7 @@ from davinci_fluids.fields import FieldSpec
 from davinci_fluids.model.material import DaVinciMaterial, Forcing
 from davinci_fluids.model.profiles import Profile, ProfileSpec, as_profile
 from davinci_fluids.prox._tv2d_reference import Problem, gap_terms, wall_faces
-from davinci_fluids.prox.tv2d import tv2d
+from davinci_fluids.prox.tv2d import _scale_exponents, tv2d
 from davinci_fluids.solvers.base import Certificate, Term
 
 #: smallest relative gap accepted: below ~1e-13 the gap of a double-precision pair is
@@ -406,10 +406,13 @@ class DuctSolver:
         total[ids] = ndimage.sum_labels(slack.sum(axis=0), lab, ids)
         total_cell = np.where(lab >= 0, total[np.maximum(lab, 0)], 0.0)
         enough = total_cell >= np.abs(need_cell)
-        fraction = np.where(enough, np.abs(need_cell) / np.maximum(total_cell, 1e-300), 0.0)
+        # (a guard at the smallest normal number, not an absolute 1e-300: the slack is a
+        # momentum, and the solver works at any scale; docs/tv2d.md, "Scale")
+        tiny = np.finfo(float).tiny
+        fraction = np.where(enough, np.abs(need_cell) / np.maximum(total_cell, tiny), 0.0)
         q_wall = q_wall + np.where(up, 1.0, -1.0) * slack * fraction[None]
         # regions that the wall cannot hold; a residual at round-off level needs nothing
-        scale = 64 * np.finfo(float).eps * (float(np.abs(self.mass * u_of_q).max()) + 1e-300)
+        scale = 64 * np.finfo(float).eps * max(float(np.abs(self.mass * u_of_q).max()), tiny)
         release = ids[(total[ids] < np.abs(need[ids])) & (np.abs(need[ids]) > scale)]
         if release.size == 0:
             return q_wall, u, False
@@ -423,16 +426,32 @@ class DuctSolver:
         return q_wall, np.where(freed, value[np.maximum(lab, 0)], u), True
 
     def _certified_gap(self, u, w, dt, v_wall, q_tv, z_tv, q_wall, cap) -> tuple[float, float]:
-        """(relative, absolute) duality gap of (u, q), evaluated by the readable twin."""
+        """(relative, absolute) duality gap of (u, q), evaluated by the readable twin.
+
+        Outside tv2d's safe range of scales the pair is evaluated divided by the same exact
+        powers of two as tv2d's solve (velocities by 2^e_s, masses by 2^e_m, friction and
+        duals by 2^(e_s + e_m)), so that the relative gap does not underflow or overflow
+        (docs/tv2d.md, "Scale"); the absolute gap is returned in the problem's units.
+        """
         inside = self.mask
-        prob = Problem(
-            w, dt * self.capacity, self._mass_or_one, inside, "upwind", cap,
-            np.full(inside.shape, v_wall), periodic=self.periodic,
-        )  # fmt: skip
-        local, tv, fid = gap_terms(prob, u, np.concatenate([q_tv, q_wall]))
         u_of_q = self._primal_of_dual(w, z_tv, q_wall)
-        gap_abs = local + 0.5 * float(np.sum(self.mass * (u - u_of_q) ** 2))
-        return gap_abs / max(abs(tv + fid), 1e-300), gap_abs
+        velocity = max(float(np.abs(w[inside]).max()), abs(float(v_wall)))
+        e_s, e_m = _scale_exponents(velocity, float(self.mass[inside].max()))
+        lam, mass, q = dt * self.capacity, self._mass_or_one, np.concatenate([q_tv, q_wall])
+        if e_s or e_m:
+            with np.errstate(over="ignore", under="ignore"):
+                u, w, u_of_q, v_wall = (np.ldexp(a, -e_s) for a in (u, w, u_of_q, v_wall))
+                lam, cap, q = (np.ldexp(a, -(e_s + e_m)) for a in (lam, cap, q))
+                mass = np.where(inside, np.ldexp(mass, -e_m), 1.0)
+        prob = Problem(
+            w, lam, mass, inside, "upwind", cap, np.full(inside.shape, v_wall),
+            periodic=self.periodic,
+        )  # fmt: skip
+        local, tv, fid = gap_terms(prob, u, q)
+        gap_abs = local + 0.5 * float(np.sum(np.where(inside, mass, 0.0) * (u - u_of_q) ** 2))
+        rel = gap_abs / max(abs(tv + fid), 1e-300)
+        with np.errstate(over="ignore", under="ignore"):
+            return rel, float(np.ldexp(gap_abs, 2 * e_s + e_m))
 
     def _impulses(self, u, q, z_tv, q_wall, v_wall):
         """Per-cell friction impulse, wall impulse and work, Coulomb dissipation (from q)."""
