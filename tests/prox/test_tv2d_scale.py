@@ -11,7 +11,7 @@ from davinci_fluids.errors import SimulationError
 from davinci_fluids.geometry.duct import Duct
 from davinci_fluids.prox._tv2d_reference import Problem, gap_terms
 from davinci_fluids.prox.tv2d import tv2d
-from davinci_fluids.solvers.duct import DuctSolver
+from davinci_fluids.solvers.duct import DuctSolver, upwind_adjoint
 
 pytestmark = pytest.mark.exact
 
@@ -127,16 +127,18 @@ def test_the_issue_reproducer_is_certified_at_every_scale():
     X, Y = np.meshgrid(x, x, indexing="ij")
     W = 1 - (X**2 + Y**2)
     u1, i1 = tv2d(W, 0.1, tol=1e-10)
-    for S in (1e-152, 1e-160, 1e-200, 1e-300, 1e-320, 1e300):
+    for S in (1e-152, 1e-160, 1e-200, 1e-300, 1e300):
         u, info = tv2d(W * S, 0.1 * S, tol=1e-10)
-        if not info.converged:
-            assert "cannot certify" in info.message
-            continue
+        assert info.converged and info.iterations > 0, (S, info.message)
         bound = math.sqrt(2 * i1.gap_abs) + math.sqrt(2 * info.gap * abs(i1.primal) * 1.01)
-        # S = 1e-320 is subnormal: W·S keeps only a few digits of W
-        slack = 1e-13 * N if S > 1e-300 else 1e-3 * N
-        assert np.sqrt(np.sum((u / S - u1) ** 2)) <= bound + slack, S
-        assert info.iterations > 0
+        assert np.sqrt(np.sum((u / S - u1) ** 2)) <= bound + 1e-13, S
+    # S = 1e-320 is subnormal: W·S and 0.1·S keep about three digits, so the posed problem is
+    # another one; it is solved as that problem scaled up exactly by 2^1070, and the answer is
+    # that one's rounded to the subnormal grid (within half its spacing, 2^-1075)
+    u, info = tv2d(W * 1e-320, 0.1 * 1e-320, tol=1e-10)
+    u_ref, i_ref = tv2d(np.ldexp(W * 1e-320, 1070), np.ldexp(0.1 * 1e-320, 1070), tol=1e-10)
+    assert info.converged and i_ref.converged and info.iterations == i_ref.iterations
+    assert np.abs(np.ldexp(u, 1070) - u_ref).max() <= 2.0**-5
 
 
 def test_what_float64_cannot_certify_is_refused():
@@ -237,7 +239,8 @@ def test_duct_reproducer_forms_the_same_plugs_at_every_scale():
     assert ref.plug_cells.size > 0
     bound_ref = run_error_bound(ref, inside, 1.0)
     try:
-        runs[1e165] = dv.run(duct_config(1e165))
+        with np.errstate(over="ignore"):  # its energies, ∝ S², are beyond float64
+            runs[1e165] = dv.run(duct_config(1e165))
     except SimulationError as err:
         # not a certification failure: the step solves are scale-free
         assert "certify" not in str(err) and ("overflow" in str(err) or "range" in str(err))
@@ -249,18 +252,23 @@ def test_duct_reproducer_forms_the_same_plugs_at_every_scale():
         assert np.abs(v - v_ref).max() <= bound + 1e-13, (S, np.abs(v - v_ref).max(), bound)
 
 
+def _frictional_solver(scale):
+    """A disk duct at scale ``scale``: a frictional wall moving at 0.2·scale, gravity 0.5·scale
+    and normal stress 0.5·scale (density and friction coefficients 1 and 0.6)."""
+    wall = dv.Wall("frictional", 0.6, f"{0.2 * scale!r}", side="duct")
+    duct = Duct.disk(1.0, (DUCT_CELLS, DUCT_CELLS), wall=wall)
+    material = dv.DaVinciMaterial(1.0, 0.5 * scale, 1.0, coordinates=("x", "y"))
+    return DuctSolver(material, dv.Forcing(0.5 * scale, coordinates=("x", "y")), duct)
+
+
 @pytest.mark.parametrize("S", [1e-300, 1e-165, 1e165])
 def test_duct_steps_with_a_moving_frictional_wall_are_scale_free(S):
     """DuctSolver.step at scale S (velocities, gravity, wall velocity, normal stress × S)
     against scale 1, with a frictional moving wall (the stagnant-zone balance and its
     re-certification take momenta and gaps at the problem's scale)."""
-    xy = ("x", "y")
     results = {}
     for scale in (1.0, S):
-        duct = Duct.disk(1.0, (DUCT_CELLS, DUCT_CELLS),
-                         wall=dv.Wall("frictional", 0.6, f"{0.2 * scale!r}", side="duct"))  # fmt: skip
-        material = dv.DaVinciMaterial(1.0, 0.5 * scale, 1.0, coordinates=xy)
-        solver = DuctSolver(material, dv.Forcing(0.5 * scale, coordinates=xy), duct)
+        solver = _frictional_solver(scale)
         v = solver.initial_velocity(f"{scale!r}*(1 - 2*(x**2 + y**2))")
         steps = []
         with np.errstate(over="ignore"):  # the step's energies at 1e165 are beyond float64
@@ -288,3 +296,54 @@ def test_duct_steps_with_a_moving_frictional_wall_are_scale_free(S):
         err = float(np.abs(b.velocity / S - a.velocity).max())
         assert err <= bound / math.sqrt(m_min) + 1e-13, (k, err, bound)
         w = a.velocity
+
+
+@pytest.mark.parametrize("S", [1e-300, 1e165])
+def test_duct_stagnant_zone_balance_and_its_gap_are_scale_free(S):
+    """DuctSolver._balance_stagnant_zones and _certified_gap on a step's pair times S (momenta
+    and duals × S) give the scale-1 answers times S, and the same relative gap: no absolute
+    1e-300 guard, no over- or underflow of the gap's energies (∝ S²).  The step's own pair,
+    and the same with its largest wall region moved off balance by half of what the wall can
+    hold, take the path that shifts wall duals; that region snapped to the wall velocity (far
+    from its balance) takes the release path."""
+    dt = 0.005
+    one, big = _frictional_solver(1.0), _frictional_solver(S)
+    inside = one.mask
+    v = one.initial_velocity("1 - 2*(x**2 + y**2)")
+    w = np.where(inside, v + one.forcing_impulse(dt, dt) / one._mass_or_one, 0.0)
+    u, info = tv2d(w, dt * one.capacity, mass=one._mass_or_one, mask=inside,
+                   wall_weight=dt * one.wall_capacity, wall_value=0.2, tol=1e-8)  # fmt: skip
+    assert info.converged and info.plug_labels is not None
+    q = info.dual
+    z_tv = upwind_adjoint(q[:4])
+    labels = info.plug_labels
+    walled = labels[one.wall_cells & (labels >= 0)]
+    region = labels == np.bincount(walled).argmax()
+    cap1 = one.wall_face_mask * (dt * one.wall_capacity)[None]
+    capS = big.wall_face_mask * (dt * big.wall_capacity)[None]
+    # held: the region moved off its balance by half of what its wall can take up
+    m_r = one.mass[region]
+    u_of_q = one._primal_of_dual(w, z_tv, q[4:8])
+    # (its wall duals sit at −c_f, slipping: the room is in raising them, a lower velocity)
+    room = float(np.sum(((cap1 - q[4:8]) * (cap1 > 0))[:, region]))
+    assert room > 0
+    held = np.where(region, np.sum(m_r * u_of_q[region]) / m_r.sum() - 0.5 * room / m_r.sum(), u)
+    snapped = np.where(region, 0.2, u)
+    for u0, release in ((u, False), (held, False), (snapped, True)):
+        qw1, u1, changed1 = one._balance_stagnant_zones(u0, w, z_tv, q[4:8], cap1, labels)
+        qwS, uS, changedS = big._balance_stagnant_zones(u0 * S, w * S, z_tv * S, q[4:8] * S,
+                                                        capS, labels)  # fmt: skip
+        assert changedS == changed1 == release
+        np.testing.assert_allclose(uS / S, u1, rtol=1e-13, atol=1e-15)
+        np.testing.assert_allclose(qwS / S, qw1, rtol=1e-12, atol=1e-12 * np.abs(qw1).max())
+        if u0 is held:  # the wall duals carry the region's residual (half the room)
+            assert np.sum(qw1 - q[4:8]) == pytest.approx(0.5 * room, rel=1e-9)
+        rel1, abs1 = one._certified_gap(u1, w, dt, 0.2, q[:4], z_tv, qw1, cap1)
+        with np.errstate(over="ignore"):
+            relS, absS = big._certified_gap(uS, w * S, dt, 0.2 * S, q[:4] * S, z_tv * S, qwS,
+                                            capS)  # fmt: skip
+        assert 0 <= rel1 and abs(relS - rel1) <= 1e-15 + 1e-6 * rel1, (relS, rel1)
+        if u0 is u:
+            assert rel1 <= 1e-8  # the step's certificate, re-evaluated
+        # the absolute gap is an energy, ∝ S²: it reads 0 or inf where S² is beyond float64
+        assert absS == pytest.approx((abs1 * S) * S, rel=1e-6, abs=1e-300)

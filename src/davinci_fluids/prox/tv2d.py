@@ -71,16 +71,21 @@ class TV2DInfo:
     Attributes
     ----------
     gap : float
-        Achieved relative duality gap ``(P(u) − D(q)) / max(|P(u)|, tiny)`` of the returned pair.
+        Achieved relative duality gap ``(P(u) − D(q)) / max(|P(u)|, tiny)`` of the returned pair
+        (scale-free: see ``tv2d``, Notes, *Scale*).
     gap_abs : float
         The absolute gap ``P(u) − D(q)``; it bounds ``P(u) − min P`` and
-        ``½‖u − u*‖²_M`` (the primal is 1-strongly convex in the mass norm).
+        ``½‖u − u*‖²_M`` (the primal is 1-strongly convex in the mass norm).  An energy, in the
+        problem's units: where ``(max |w|)²·max m`` lies beyond float64 it reads ``inf`` (or
+        underflows towards 0), while ``gap`` stays exact.
     primal : float
-        ``P(u)``.
+        ``P(u)`` (in the problem's units, like ``gap_abs``).
     iterations : int
         Dual iterations run.
     converged : bool
-        ``gap ≤ tol``.  False: ``message`` says why (the caller should raise).
+        ``gap ≤ tol``, with float64 underflow unable to hide more than ``tol/8`` of it.  False:
+        ``message`` says why (the caller should raise), including problems that cannot be
+        certified in float64 at all ("cannot certify").
     message : str
         Human-readable outcome.
     dual : numpy.ndarray
@@ -328,7 +333,8 @@ def tv2d(
     wall_value : float or array_like, shape (n0, n1), optional
         Wall velocity ``V`` seen by each inside cell (default 0).
     tol : float
-        Relative duality gap to reach, ``(P(u) − D(q)) / max(|P(u)|, 1e-300)``.
+        Relative duality gap to reach, ``(P(u) − D(q)) / max(|P(u)|, 1e-300)`` (the 1e-300 in
+        units where the data are of order one; see Notes, *Scale*).
     max_iter : int
         Iteration cap.  Reaching it (or stagnation of the gap) returns ``converged=False``.
     dual0 : ndarray, optional
@@ -397,6 +403,19 @@ def tv2d(
     geometrically spaced checks): the dual converges much faster than its primal ``u(q)``,
     and a polished primal often certifies ``tol`` several times earlier.  The reported gap is
     always that of the returned pair ``(u, info.dual)``.
+
+    *Scale.*  The problem is invariant under ``u, w, V → ·/s``, ``λ, c_f → ·/s`` (the TV and
+    wall terms are positively homogeneous) and under ``m, λ, c_f → ·/M`` (the objective
+    divided by M); the dual scales as λ, energies as ``s²M``, and the relative gap not at all.
+    When the velocity scale ``s = max(|w|, |V| at frictional walls)`` or the mass scale
+    ``M = max m`` lies outside ``[2^-200, 2^200]``, the problem is solved divided by the powers
+    of two nearest them (exact barring overflow and underflow) and the answer multiplied back
+    (``info.message`` says so); inside that range it is solved as given.  Either way the
+    absolute guards (the 1e-300 of the relative gap) act at most at 2^-397 of the data's energy
+    scale.  A certificate that float64 underflow could have faked — data whose dynamic range
+    float64 cannot resolve in one solve — is withdrawn (``converged=False``), and friction
+    beyond the float64 range relative to mass × velocity is refused before solving
+    (docs/tv2d.md, "Scale").
 
     References
     ----------
@@ -649,9 +668,10 @@ def _check_underflow(s: _Setup, u: np.ndarray, info: TV2DInfo, tol: float) -> No
     info.message = (
         f"not converged: cannot certify in float64 ({info.message}): underflow can hide up to "
         f"{bound / denominator:.1e} of relative gap (more than {_UNDERFLOW_SHARE} × tol "
-        f"{tol:.1e}), on {n_small} cells whose velocity differences or dual entries are below "
-        f"2^-340 of the data scale and {n_radius} with friction below 2^-480 of it: the "
-        f"data's dynamic range exceeds what float64 resolves"
+        f"{tol:.1e}), from {n_small} cells with a velocity difference, weight or dual entry "
+        f"below 2^-340 and {n_radius} with friction below 2^-480, in the solve's units (the "
+        f"data's scale within 2^±200 of 1): the data's dynamic range exceeds what float64 "
+        f"resolves in one solve"
     )
 
 

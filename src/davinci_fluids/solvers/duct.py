@@ -406,13 +406,14 @@ class DuctSolver:
         total[ids] = ndimage.sum_labels(slack.sum(axis=0), lab, ids)
         total_cell = np.where(lab >= 0, total[np.maximum(lab, 0)], 0.0)
         enough = total_cell >= np.abs(need_cell)
-        # (a guard at the smallest normal number, not an absolute 1e-300: the slack is a
+        # divided only where there is slack (not by max(slack, 1e-300): the slack is a
         # momentum, and the solver works at any scale; docs/tv2d.md, "Scale")
-        tiny = np.finfo(float).tiny
-        fraction = np.where(enough, np.abs(need_cell) / np.maximum(total_cell, tiny), 0.0)
+        fraction = np.divide(np.abs(need_cell), total_cell, out=np.zeros_like(need_cell),
+                             where=enough & (total_cell > 0))  # fmt: skip
         q_wall = q_wall + np.where(up, 1.0, -1.0) * slack * fraction[None]
         # regions that the wall cannot hold; a residual at round-off level needs nothing
-        scale = 64 * np.finfo(float).eps * max(float(np.abs(self.mass * u_of_q).max()), tiny)
+        momentum = max(float(np.abs(self.mass * u_of_q).max()), np.finfo(float).tiny)
+        scale = 64 * np.finfo(float).eps * momentum
         release = ids[(total[ids] < np.abs(need[ids])) & (np.abs(need[ids]) > scale)]
         if release.size == 0:
             return q_wall, u, False
