@@ -268,12 +268,18 @@ def _print_summary(ds, out: Path, elapsed: float) -> None:
             f"({summary['mean_iterations']:.0f} iterations per step on average)"
         )
     for p in summary["plugs"]:
+        if not _number(p.get("fit_prefactor")) or not _number(p.get("fit_exponent")):
+            continue  # no fit to show (written as null in summary.json)
         line = f"  plug {p['plug_id']} ({p['kind']}): {p['size']} ~ {p['fit_prefactor']:.4g} t^{p['fit_exponent']:.4f}"
-        if p["analytic_prefactor"] is not None:
+        if _number(p.get("analytic_prefactor")) and _number(p.get("analytic_exponent")):
             line += f"  (analytic {p['analytic_prefactor']:.4g} t^{p['analytic_exponent']:.4f})"
-        elif p["analytic_exponent"] is not None:
+        elif _number(p.get("analytic_exponent")):
             line += f"  (analytic exponent {p['analytic_exponent']:.4f})"
         print(line)
+
+
+def _number(value) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -73,6 +73,18 @@ def plug_table_csv(ds: xr.Dataset) -> str:
     return buf.getvalue()
 
 
+def _finite(value: Any) -> Any:
+    """The summary with every non-finite number written as null (JSON has no NaN): a fit that
+    produced NaN is "no value", not a reason to lose the run's outputs."""
+    if isinstance(value, dict):
+        return {k: _finite(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_finite(v) for v in value]
+    if isinstance(value, float | np.floating) and not np.isfinite(value):
+        return None
+    return value
+
+
 def _fmt(v: Any) -> str:
     if isinstance(v, np.integer | int):
         return str(int(v))
@@ -90,7 +102,9 @@ def write_outputs(
     written.append(out / "result.nc")
     atomic_write_text(out / "plugs.csv", plug_table_csv(ds))
     written.append(out / "plugs.csv")
-    atomic_write_text(out / "summary.json", json.dumps(summary, indent=2, allow_nan=False) + "\n")
+    atomic_write_text(
+        out / "summary.json", json.dumps(_finite(summary), indent=2, allow_nan=False) + "\n"
+    )
     written.append(out / "summary.json")
     if figures:
         from davinci_fluids.plotting import figure_files
