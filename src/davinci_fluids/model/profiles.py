@@ -9,30 +9,35 @@ Every problem with an expression is a :class:`~davinci_fluids.errors.ConfigError
 config key and what is allowed, whatever the text.  So that checking one costs little time and
 memory, an expression may have at most
 
-- :data:`MAX_LENGTH` = 2000 characters (checked before parsing, as Python's parser recurses);
+- :data:`MAX_LENGTH` = 2000 characters, checked before parsing (Python's parser recurses);
 - :data:`MAX_NODES` = 1000 numbers, names, operations and calls;
-- :data:`MAX_DEPTH` = 500 levels of nesting, a sum of *n* terms counting *n* levels: numexpr
-  compiles it as a chain, recursively and in time quadratic in the depth (a 400-term sum
-  takes about half a second);
+- :data:`MAX_DEPTH` = 500 levels of nesting, a sum of *n* terms counting *n* levels, as numexpr
+  compiles it as a chain: its compiler recurses (the recursion limit is raised for it while it
+  runs) and takes time growing as nodes times depth, about 0.5 s for a 400-term sum and up to
+  about 1.5 s at both limits, once per expression (numexpr keeps what it compiled);
 
-the last two are counted again once ``minimum``/``maximum`` are expanded into ``where`` (which
-repeats their arguments).  Functions must get the number of arguments in
+the last two are counted again once ``minimum``/``maximum`` are expanded into ``where``, which
+repeats their arguments.  Functions must get the number of arguments in
 :data:`FUNCTION_ARITY`.  ``and``, ``or``, ``not`` and chained comparisons (``0 < x < 1``)
-between conditions are translated to numexpr's ``&``, ``|`` and ``~``, which is exact for
-conditions; with any other operand (``x and 1``) they are refused.
+between conditions become numexpr's ``&``, ``|`` and ``~``, which is exact for conditions; with
+other operands (``x and 1``) they are refused.
 
 Parts made of numbers only, such as ``2**2**40``, are computed by Python inside numexpr, where
-they could run for minutes or fill the memory.  They are computed here first, as Python does,
-with guards: a power whose result would exceed :data:`MAX_MAGNITUDE` (about 1.8e308, the float
-range) is refused before it is computed, as is any integer beyond it; so are a negative number
-to a non-integer power (its value is complex) and a division by zero.  This check does not
-change the text numexpr evaluates.  Only then is the expression evaluated on the grid, where a
-failure of numexpr, a complex or a non-finite result is a :class:`ConfigError` as well.
+they could run for minutes or fill the memory.  They are computed here first, as Python would
+(short-circuiting ``and``/``or`` included), with guards: a power whose result would exceed
+:data:`MAX_MAGNITUDE` (about 1.8e308, the float range) is refused before it is computed, as is
+any integer beyond that; so are a negative number to a non-integer power (its value is complex)
+and a division by zero.  These values are only checked: numexpr gets the text as
+:func:`ast.unparse` prints the expression, changed only by the translations above (and by
+dropping what ``and``/``or`` skip, ``1 and x`` being ``x``).  Only then is the expression
+evaluated on the grid, where a failure of numexpr, a complex or a non-finite result is a
+:class:`ConfigError` as well.
 """
 
 from __future__ import annotations
 
 import ast
+import math
 import operator
 import sys
 import threading
@@ -75,8 +80,13 @@ ALLOWED_FUNCTIONS = frozenset(FUNCTION_ARITY)
 #: Named constants available in expressions.
 CONSTANTS = {"pi": np.pi, "e": np.e}
 
-_ARGUMENT_NAMES = {"arctan2": "y, x", "minimum": "a, b", "maximum": "a, b"}
-_ARGUMENT_NAMES["where"] = "condition, value where true, value where false"
+# what the arguments are, for the message about a wrong number of them
+_ARGUMENT_NAMES = {
+    "arctan2": "y, x",
+    "minimum": "a, b",
+    "maximum": "a, b",
+    "where": "condition, value where true, value where false",
+}
 
 _ALLOWED_NODES = (
     ast.Expression, ast.BinOp, ast.UnaryOp, ast.Compare, ast.BoolOp, ast.Call, ast.Name,
@@ -257,13 +267,21 @@ _VARYING = object()
 
 @dataclass(frozen=True)
 class _Failed:
-    """A part made of numbers only that Python cannot compute, or that the limits refuse.
+    """A part that would fail when Python computes it: a constant part Python cannot compute,
+    one the limits refuse, or ``and``/``or``/``not`` on numbers.
 
-    It is kept, not raised, until Python would compute it: ``0 and 1/0`` never does.
+    It is kept as the part's value, not raised, until Python would compute the part:
+    ``0 and 1/0`` never does.  ``message`` replaces the usual "cannot evaluate" text.
     """
 
     node: ast.AST
     reason: str
+    message: str | None = None
+
+
+def _abridged(text: str, width: int = 60) -> str:
+    """The start of a long text, for a message."""
+    return text if len(text) <= width else text[: width - 3] + "..."
 
 
 def _number_text(value: object) -> str:
@@ -293,7 +311,8 @@ def _power_too_large(base: object, exponent: object) -> str | None:
     """Why ``base ** exponent`` must not be computed, or None.
 
     Only integer powers can be slow (Python computes them exactly); |base| >= 2 gives at least
-    ``(bit_length(base) - 1) * exponent`` bits, so the bound is known before computing.
+    ``(bit_length(base) - 1) * exponent`` bits, so the bound is known before computing, and
+    below it the result has fewer than twice as many bits (cheap).
     """
     if (
         isinstance(base, int)
@@ -309,11 +328,15 @@ def _power_too_large(base: object, exponent: object) -> str | None:
     return None
 
 
+def _first_failure(values: Sequence[object]) -> _Failed | None:
+    """The failure Python meets first, computing the values left to right."""
+    return next((v for v in values if isinstance(v, _Failed)), None)
+
+
 def _fold(node: ast.AST, function: Callable, operands: Sequence[object]) -> object:
     """Python's ``function(*operands)`` on numbers, guarded; a :class:`_Failed` if refused."""
-    for value in operands:
-        if isinstance(value, _Failed):
-            return value  # Python stops at the first failure, left to right
+    if failed := _first_failure(operands):
+        return failed
     if function is operator.pow and (reason := _power_too_large(*operands)):
         return _Failed(node, reason)
     try:
@@ -332,17 +355,23 @@ def _fold(node: ast.AST, function: Callable, operands: Sequence[object]) -> obje
     return value
 
 
+def _is_value(value: object) -> bool:
+    """Whether ``value`` is a number (or a failure), not :data:`_VARYING`."""
+    return value is not _VARYING
+
+
 class _Translator:
     """Check an expression's constant parts and translate ``and``/``or``/``not`` to numexpr.
 
     :meth:`visit` maps a node and its children's results to ``(node, value, is_condition)``:
-    the node to print (rebuilt only where it changes), the Python value of a part made of
-    numbers only (:data:`_VARYING` otherwise, or a :class:`_Failed`), and whether the node is a
-    condition (boolean) on which ``&``, ``|``, ``~`` mean ``and``, ``or``, ``not``.
+    the node to print (rebuilt only where it changes); the Python value of a part made of
+    numbers only, :data:`_VARYING` for one that depends on the variables, or a
+    :class:`_Failed` for one that fails when computed; and whether the node is a condition
+    (boolean), on which ``&``, ``|`` and ``~`` mean ``and``, ``or`` and ``not``.
 
-    The values follow Python, which computes such parts inside numexpr's parser: ``and``/``or``
-    and chained comparisons short-circuit on constants (``1 and x`` is ``x``), and a failing
-    part is an error only where Python would compute it.
+    The values follow Python, which computes the parts made of numbers inside numexpr's
+    parser: ``and``/``or`` and chained comparisons short-circuit on such parts (``1 and x`` is
+    ``x``, ``0 and 1/0`` is 0), and a failure is an error only if Python would get to it.
     """
 
     def __init__(self, text: str, key: str, variables: tuple[str, ...]) -> None:
@@ -351,26 +380,22 @@ class _Translator:
         self.variable = variables[0] if variables else "x"
 
     def failure(self, failed: _Failed) -> ConfigError:
-        """The error for a part that cannot be computed."""
+        """The error for a part that fails."""
+        if failed.message is not None:
+            return ConfigError(self.key, failed.message)
         part = ast.get_source_segment(self.text, failed.node) or _unparse(failed.node)
-        where = "" if part == self.text else f" in {self.text!r}"
-        return ConfigError(self.key, f"cannot evaluate {part!r}{where} ({failed.reason})")
+        where = "" if part == self.text else f" in {_abridged(self.text, 200)!r}"
+        message = f"cannot evaluate {_abridged(part)!r}{where} ({failed.reason})"
+        return ConfigError(self.key, message)
 
-    def logic_error(self) -> ConfigError:
-        """The error for ``and``/``or``/``not`` on something other than conditions."""
+    def not_conditions(self, node: ast.AST) -> _Failed:
+        """The failure of ``and``/``or``/``not`` on something other than conditions."""
         v = self.variable
-        return ConfigError(
-            self.key,
+        message = (
             f"in {self.text!r}, 'and', 'or' and 'not' may only combine conditions such as "
-            f"{v} > 0; write ({v} > 0) & ({v} < 1), ({v} < 0) | ({v} > 1) or ~({v} > 0)",
+            f"{v} > 0; write ({v} > 0) & ({v} < 1), ({v} < 0) | ({v} > 1) or ~({v} > 0)"
         )
-
-    def computed(self, kids: Sequence[tuple]) -> None:
-        """Raise for a failed constant that Python would compute here (an operand or argument
-        next to a variable)."""
-        for _, value, _ in kids:
-            if isinstance(value, _Failed):
-                raise self.failure(value)
+        return _Failed(node, "not conditions", message)
 
     def visit(self, node: ast.expr, kids: list[tuple]) -> tuple:
         """Result for ``node`` from its children's (see the class)."""
@@ -388,19 +413,19 @@ class _Translator:
         if isinstance(node, ast.Compare):
             return self.compare(node, kids)
         if isinstance(node, ast.BoolOp):
-            return self.logic(node, kids)
+            return self.logic(node, node.op, kids)
         return self.call(node, kids[1:])  # ast.Call; kids[0] is the function's name
 
     def unary(self, node: ast.UnaryOp, kid: tuple) -> tuple:
         """``-a``, ``+a``, ``~a``, ``not a``; ``not`` on a condition becomes ``~``."""
         operand, value, is_condition = kid
         same = node if operand is node.operand else ast.UnaryOp(node.op, operand)
-        if value is not _VARYING:
+        if _is_value(value):
             value = _fold(node, _UNARY_OPS[type(node.op)], (value,))
             return same, value, isinstance(value, bool)
         if isinstance(node.op, ast.Not):
             if not is_condition:
-                raise self.logic_error()
+                return same, self.not_conditions(node), False
             return ast.UnaryOp(ast.Invert(), operand), _VARYING, True
         return same, _VARYING, isinstance(node.op, ast.Invert) and is_condition
 
@@ -411,83 +436,82 @@ class _Translator:
             if left[0] is node.left and right[0] is node.right
             else ast.BinOp(left[0], node.op, right[0])
         )
-        if left[1] is not _VARYING and right[1] is not _VARYING:
+        if _is_value(left[1]) and _is_value(right[1]):
             value = _fold(node, _BINARY_OPS[type(node.op)], (left[1], right[1]))
             return same, value, isinstance(value, bool)
-        self.computed((left, right))
+        if failed := _first_failure((left[1], right[1])):
+            return same, failed, False
         logical = isinstance(node.op, ast.BitAnd | ast.BitOr) and left[2] and right[2]
         return same, _VARYING, logical
 
     def compare(self, node: ast.Compare, kids: list[tuple]) -> tuple:
         """A comparison; a chain ``a < b < c`` on variables becomes ``(a < b) & (b < c)``."""
         operands = [k[0] for k in kids]
+        originals = [node.left, *node.comparators]
         same = (
             node
-            if all(n is o for n, o in zip(operands, [node.left, *node.comparators], strict=True))
+            if all(n is o for n, o in zip(operands, originals, strict=True))
             else ast.Compare(operands[0], node.ops, operands[1:])
         )
-        if all(k[1] is not _VARYING for k in kids):
-            value = kids[0][1]
+        if all(_is_value(k[1]) for k in kids):
+            left, value = kids[0][1], True
             for op, (_, right, _) in zip(node.ops, kids[1:], strict=True):
-                result = _fold(node, _COMPARE_OPS[type(op)], (value, right))
-                if isinstance(result, _Failed) or not result:
-                    value = result  # Python's chain stops at the first false comparison
-                    break
-                value = result
+                value = _fold(node, _COMPARE_OPS[type(op)], (left, right))
+                if isinstance(value, _Failed) or not value:
+                    break  # Python's chain stops at the first false comparison
+                left = right
             return same, value, isinstance(value, bool)
         if len(node.ops) == 1:
-            self.computed(kids)
-            return same, _VARYING, True
+            failed = _first_failure([k[1] for k in kids])
+            return same, failed or _VARYING, failed is None
         pairs = []
         for op, a, b in zip(node.ops, kids, kids[1:], strict=False):
             pair = ast.Compare(a[0], [op], [b[0]])
-            failed = [k[1] for k in (a, b) if isinstance(k[1], _Failed)]
-            if failed:
-                pairs.append((pair, failed[0], False))
-            elif a[1] is _VARYING or b[1] is _VARYING:
-                pairs.append((pair, _VARYING, True))
-            else:
+            if _is_value(a[1]) and _is_value(b[1]):
                 value = _fold(pair, _COMPARE_OPS[type(op)], (a[1], b[1]))
-                pairs.append((pair, value, isinstance(value, bool)))
-        return self.logic(node, pairs, ast.And())
+            else:
+                value = _first_failure((a[1], b[1])) or _VARYING
+            pairs.append((pair, value, value is _VARYING or isinstance(value, bool)))
+        return self.logic(node, ast.And(), pairs)
 
-    def logic(self, node: ast.AST, kids: list[tuple], op: ast.boolop | None = None) -> tuple:
-        """``a and b ...`` / ``a or b ...`` (``op`` given for a comparison chain).
+    def logic(self, node: ast.AST, op: ast.boolop, kids: list[tuple]) -> tuple:
+        """``a and b ...`` or ``a or b ...`` (a comparison chain is an ``and`` of pairs).
 
-        Python computes constant operands and short-circuits on them; from the first operand
-        on a variable on, numexpr needs ``&``/``|`` on conditions.
+        Python computes the operands made of numbers only and short-circuits on them; from the
+        first operand on the variables on, numexpr needs ``&``/``|`` between conditions.
         """
-        op = op if op is not None else node.op  # type: ignore[attr-defined]
         is_and = isinstance(op, ast.And)
-        if all(k[1] is not _VARYING for k in kids):  # numbers only (only a BoolOp gets here)
+        if all(_is_value(k[1]) for k in kids):  # numbers only: only a BoolOp gets here
             value = kids[-1][1]
             for _, kid_value, _ in kids:
                 if isinstance(kid_value, _Failed) or (not kid_value if is_and else kid_value):
                     value = kid_value
                     break
+            values = node.values  # type: ignore[attr-defined]
             same = (
                 node
-                if all(k[0] is v for k, v in zip(kids, node.values, strict=True))  # type: ignore[attr-defined]
+                if all(k[0] is v for k, v in zip(kids, values, strict=True))
                 else ast.BoolOp(op, [k[0] for k in kids])
             )
             return same, value, isinstance(value, bool)
         kept: list[ast.expr] = []
         for i, (kid, value, is_condition) in enumerate(kids):
             if isinstance(value, _Failed):
-                raise self.failure(value)
+                return kid, value, False  # Python gets to it (or to bool() of a variable)
             if value is _VARYING:
                 if is_condition:
                     kept.append(kid)
                 elif not kept and i == len(kids) - 1:
                     return kid, _VARYING, False  # `1 and x` is x, as in Python
                 else:
-                    raise self.logic_error()
+                    return kid, self.not_conditions(node), False
             elif kept:
                 if not isinstance(value, bool):
-                    raise self.logic_error()
+                    return kid, self.not_conditions(node), False
                 kept.append(kid)  # `x > 0 and True`
             elif not value if is_and else value:
                 return kid, value, isinstance(value, bool)  # `0 and x` is 0, as in Python
+            # otherwise Python goes on to the next operand, as here
         combined = kept[0]
         bitwise = ast.BitAnd() if is_and else ast.BitOr()
         for kid in kept[1:]:
@@ -496,7 +520,8 @@ class _Translator:
 
     def call(self, node: ast.Call, kids: list[tuple]) -> tuple:
         """A function call; ``minimum``/``maximum`` (not numexpr built-ins) become ``where``."""
-        self.computed(kids)
+        if failed := _first_failure([k[1] for k in kids]):
+            return node, failed, False
         args = [k[0] for k in kids]
         name = node.func.id  # type: ignore[attr-defined]
         if name in ("minimum", "maximum"):
@@ -517,7 +542,7 @@ class _Translator:
 # (1000 frames) would stop a valid 400-term sum, so it is raised for deep expressions (bounded
 # by MAX_DEPTH), one evaluation at a time, and restored afterwards.
 _RECURSION_LOCK = threading.Lock()
-_SHALLOW = 50
+_SHALLOW = 50  # levels that fit in the default limit from any ordinary caller
 
 
 def _stack_depth() -> int:
@@ -676,7 +701,8 @@ class Expression:
         """
         local = {name: np.asarray(values[name], dtype=np.float64) for name in self.variables}
         try:
-            # numbers only parts that overflow warn; the caller checks the values instead
+            # numexpr computes functions of numbers only with NumPy, which warns where they
+            # overflow; Profile checks the values instead
             with np.errstate(all="ignore"):
                 result = _numexpr_evaluate(
                     self._compiled,  # type: ignore[attr-defined]
@@ -684,17 +710,16 @@ class Expression:
                     self._depth,  # type: ignore[attr-defined]
                 )
         except Exception as exc:  # noqa: BLE001 - numexpr's failures are the input's
-            raise ConfigError(self.key, f"cannot evaluate {self.text!r} ({_reason(exc)})") from exc
+            text = _abridged(self.text.strip(), 200)
+            raise ConfigError(self.key, f"cannot evaluate {text!r} ({_reason(exc)})") from exc
         result = np.asarray(result)
         if np.iscomplexobj(result):  # cast to float it would warn and drop the imaginary part
-            raise ConfigError(self.key, f"{self.text!r} has complex values")
+            raise ConfigError(
+                self.key,
+                f"{self.text!r} has complex values (a negative number to a non-integer power?)",
+            )
         shape = np.broadcast_shapes(*(np.shape(v) for v in local.values()))
         return np.broadcast_to(np.asarray(result, dtype=np.float64), shape).copy()
-
-
-def _abridged(text: str, width: int = 60) -> str:
-    """The start of a long text, for a message."""
-    return text if len(text) <= width else text[: width - 3] + "..."
 
 
 ProfileSpec = float | int | str | Callable[..., np.ndarray]
@@ -725,7 +750,12 @@ class Profile:
         if isinstance(spec, bool):
             raise ConfigError(self.key, "must be a number or an expression, not a boolean")
         if isinstance(spec, int | float):
-            if not np.isfinite(spec):
+            if isinstance(spec, int) and abs(spec) > MAX_MAGNITUDE:  # no float holds it
+                raise ConfigError(
+                    self.key,
+                    f"must be finite, got an integer beyond the float range ({MAX_MAGNITUDE:.3g})",
+                )
+            if not math.isfinite(spec):  # np.isfinite fails on integers beyond 64 bits
                 raise ConfigError(self.key, f"must be finite, got {spec!r}")
             object.__setattr__(self, "_evaluate", None)
         elif isinstance(spec, str):
