@@ -81,11 +81,25 @@ class GeometryBase(_Strict):
     kind: str = "channel"
 
 
+#: most cells along one axis the schema accepts (the resource estimate then decides whether
+#: the run fits this machine); it keeps cell counts far inside what a float or an index holds
+MAX_CELLS_PER_AXIS = 10**9
+
+
+def _cells_in_range(cells) -> None:
+    values = cells if isinstance(cells, tuple | list) else (cells,)
+    if any(isinstance(c, int) and c > MAX_CELLS_PER_AXIS for c in values):
+        raise _KeyedError(
+            "geometry.cells", f"at most {MAX_CELLS_PER_AXIS:.0e} cells along an axis"
+        )
+
+
 def _one_int(value, key_kind: str):
     if value is not None and (not isinstance(value, int) or isinstance(value, bool)):
         raise _KeyedError("geometry.cells", f"{key_kind} takes one integer >= 3, got {value}")
     if value is not None and value < 3:
         raise _KeyedError("geometry.cells", f"must be >= 3, got {value}")
+    _cells_in_range(value)
     return value
 
 
@@ -116,6 +130,7 @@ class PipeGeometry(GeometryBase):
         if not isinstance(self.cells, int) or self.cells < 3:
             raise _KeyedError("geometry.cells", f"a pipe takes one integer >= 3 (radial "
                               f"cells), got {self.cells}")  # fmt: skip
+        _cells_in_range(self.cells)
         return self
 
 
@@ -151,6 +166,8 @@ class DuctGeometry(GeometryBase):
         shape = self.shape
         if self.cells is not None and isinstance(self.cells, int):
             raise _KeyedError("geometry.cells", f"a duct takes [nx, ny], got {self.cells}")
+        if self.cells is not None:
+            _cells_in_range(self.cells)
         missing = [k for k in _DUCT_REQUIRED[shape] if getattr(self, k) is None]
         if missing:
             raise _KeyedError(f"geometry.{missing[0]}", f"required for shape = {shape!r}")
@@ -425,6 +442,8 @@ def load_config(path: str | Path) -> Config:
         raise ConfigError("CONFIG", f"{path} is not valid TOML: {exc}") from None
     except RecursionError:
         raise ConfigError("CONFIG", f"{path} nests tables or arrays too deeply") from None
+    except ValueError as exc:  # e.g. an integer of more than 4300 digits
+        raise ConfigError("CONFIG", f"{path} is not a config: {exc}") from None
     geometry = data.get("geometry")
     if isinstance(geometry, dict) and isinstance(geometry.get("mask"), str):
         # a mask file is found next to the config that names it, not in the working directory
