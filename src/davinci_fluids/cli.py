@@ -147,7 +147,9 @@ def _finish(sim, config, out: Path, args, resume_state=None, *, rerun: bool = Tr
     status = ds.attrs.get("status", "complete")
     if failure is not None:
         print(
-            f"davinci: error: {failure}; outputs up to t = {float(ds.time[-1]):.6g} s in {out}",
+            _one_line(
+                f"davinci: error: {failure}; outputs up to t = {float(ds.time[-1]):.6g} s in {out}"
+            ),
             file=sys.stderr,
         )
         return 1
@@ -251,6 +253,7 @@ def _resume(args) -> int:
         if sim.__class__.__name__ == "FrontTrackingSimulation":
             raise ConfigError("--resume", "front-tracking runs have no checkpoints; run again")
         state = checkpoint.state
+        sim.check_resumable(state)
         return _finish(sim, config, out, args, state, rerun=state.status != "complete")
 
 
@@ -299,12 +302,12 @@ def main(argv: list[str] | None = None) -> int:
     except ConfigError as exc:
         if args.debug:
             raise
-        print(f"davinci: error: {exc}", file=sys.stderr)
+        print(f"davinci: error: {_one_line(exc)}", file=sys.stderr)
         return 2
     except DavinciError as exc:
         if args.debug:
             raise
-        print(f"davinci: error: {exc}", file=sys.stderr)
+        print(f"davinci: error: {_one_line(exc)}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         print("davinci: interrupted", file=sys.stderr)
@@ -313,17 +316,24 @@ def main(argv: list[str] | None = None) -> int:
         if args.debug:
             raise
         where = f"{exc.filename}: " if exc.filename else ""
-        print(f"davinci: error: {where}{exc.strerror or exc}", file=sys.stderr)
+        print(f"davinci: error: {_one_line(f'{where}{exc.strerror or exc}')}", file=sys.stderr)
         return 1
     except Exception as exc:  # noqa: BLE001 - the promise is one line, never a traceback
         if args.debug:
             raise
-        print(f"davinci: error: internal error ({type(exc).__name__}: {exc}); rerun with "
-              "--debug for the traceback", file=sys.stderr)  # fmt: skip
+        print(f"davinci: error: internal error ({type(exc).__name__}: {_one_line(exc)}); rerun "
+              "with --debug for the traceback", file=sys.stderr)  # fmt: skip
         return 1
     finally:
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
+
+
+def _one_line(message: object) -> str:
+    """The message with control characters escaped: a key or a path from the user may hold a
+    newline, and an error is one line."""
+    text = str(message)
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
 
 
 def _terminate_as_interrupt():

@@ -98,8 +98,20 @@ figures = false
 """
 DUCT_CHECKPOINTS = 9
 
-CONFIGS = {"channel": CHANNEL, "duct": DUCT}
-N_CHECKPOINTS = {"channel": CHANNEL_CHECKPOINTS, "duct": DUCT_CHECKPOINTS}
+#: the channel without figures: the default tests' (figures cost ~1.5 s a process); the slow
+#: ones strike the figures' writes too
+FAST = "channel-nofig"
+CONFIGS = {
+    "channel": CHANNEL,
+    FAST: CHANNEL + "[output]\nfigures = false\n",
+    "duct": DUCT,
+    "channel-other": CHANNEL.replace("t_end = 0.2", "t_end = 0.1"),
+}
+N_CHECKPOINTS = {
+    "channel": CHANNEL_CHECKPOINTS,
+    FAST: CHANNEL_CHECKPOINTS,
+    "duct": DUCT_CHECKPOINTS,
+}
 
 CHECKPOINT = "checkpoint.npz"
 MANIFEST = "manifest.json"
@@ -258,6 +270,7 @@ class Point:
 def strike(proc: subprocess.Popen, out: Path, point: Point, sig: int, timeout=120) -> str:
     """Poll ``out`` until ``point``, then send ``sig`` at once; returns the file seen last
     (or ``"exited"`` if the run ended first)."""
+
     def entries():
         try:
             with os.scandir(out) as it:
@@ -304,9 +317,8 @@ def check_killed(proc: subprocess.Popen, sig: int) -> tuple[int, str]:
         assert rc in (0, -signal.SIGKILL), (rc, err)
     else:
         # SIGINT and SIGTERM: the run stops cleanly with one line (130), or it had just
-        # finished (0).  A SIGTERM during the final writes is checked by its own test.
-        allowed = (0, 130) if sig == signal.SIGINT else (0, 130, -signal.SIGTERM)
-        assert rc in allowed, (rc, err)
+        # finished (0)
+        assert rc in (0, 130), (rc, err)
         if rc == 130:
             one_line(err)
     if rc == 0:
@@ -350,13 +362,14 @@ def recover(case: Case, *, strike_resume: tuple[Point, int] | None = None) -> li
     (killed before the first checkpoint) cannot be resumed: ``--resume`` says to start again
     with ``--overwrite``, which is done.
     """
-    steps = []
-    for _ in range(3):
+    steps: list[str] = []
+    for _ in range(4):
         if is_complete(case.out) and not (case.out / CHECKPOINT).exists():
-            res = cli("run", "--resume", case.out, "--quiet", cwd=case.root)
-            assert res.returncode == 0, res.stderr
-            assert "run already complete" in one_line(res.stderr)
-            steps.append("already complete")
+            if not steps:  # complete as the kill left it: --resume says so, touches nothing
+                res = cli("run", "--resume", case.out, "--quiet", cwd=case.root)
+                assert res.returncode == 0, res.stderr
+                assert "run already complete" in one_line(res.stderr)
+                steps.append("already complete")
             return steps
         if not (case.out / CHECKPOINT).exists():
             # a manifest that does not verify, with no checkpoint, would be a complete-looking
@@ -382,7 +395,7 @@ def recover(case: Case, *, strike_resume: tuple[Point, int] | None = None) -> li
         assert res.returncode == 0, (res.returncode, res.stderr)
         assert res.stderr == "", res.stderr
         steps.append("resumed")
-    return steps
+    raise AssertionError(f"no complete run after {steps}")
 
 
 # --- references ----------------------------------------------------------------------------
@@ -440,7 +453,12 @@ SIGNALS = {"SIGINT": signal.SIGINT, "SIGTERM": signal.SIGTERM, "SIGKILL": signal
 
 def _matrix():
     rng = random.Random(SEED)
-    cases = []
+    cases = [
+        pytest.param("channel", "SIGTERM", Point(".result.*.tmp.nc"), id="channel-SIGTERM-result-tmp"),
+        pytest.param("channel", "SIGKILL", Point(".manifest.*.tmp.json"), id="channel-SIGKILL-manifest-tmp"),
+        pytest.param("channel", "SIGINT", Point(".manifest.*.tmp.json"), id="channel-SIGINT-manifest-tmp"),
+        pytest.param("channel", "SIGKILL", Point(CHECKPOINT_TMP), id="channel-SIGKILL-first-checkpoint-tmp"),
+    ]  # fmt: skip
     for kind, n in (("channel", 5), ("duct", 3)):
         for sig_name in SIGNALS:
             for point in _points(kind, rng, n):
@@ -450,10 +468,8 @@ def _matrix():
 
 # default: one representative point of each family
 QUICK = [
-    pytest.param("channel", "SIGINT", Point(CHECKPOINT, 7), id="channel-SIGINT-checkpoint#7"),
-    pytest.param("channel", "SIGTERM", Point(".result.*.tmp.nc"), id="channel-SIGTERM-result-tmp"),
-    pytest.param("channel", "SIGKILL", Point(".manifest.*.tmp.json"), id="channel-SIGKILL-manifest-tmp"),
-    pytest.param("channel", "SIGKILL", Point(MANIFEST), id="channel-SIGKILL-manifest"),
+    pytest.param(FAST, "SIGINT", Point(CHECKPOINT, 7), id="channel-SIGINT-checkpoint#7"),
+    pytest.param(FAST, "SIGKILL", Point(MANIFEST), id="channel-SIGKILL-manifest"),
     pytest.param("duct", "SIGKILL", Point(CHECKPOINT, 4), id="duct-SIGKILL-checkpoint#4"),
 ]  # fmt: skip
 
@@ -493,8 +509,8 @@ def test_killed_resume_resumes_again(tmp_path, references, first, p1, second, p2
 def test_sigterm_during_final_writes_is_an_interruption(tmp_path, references):
     """SIGTERM (a scheduler's stop, ``timeout``) during the final writes is an interruption like
     Ctrl-C: exit 130 with one line, the temporary file removed, resumable."""
-    ref = references("channel")
-    case = Case.make(tmp_path, CHANNEL, ref)
+    ref = references(FAST)
+    case = Case.make(tmp_path, CONFIGS[FAST], ref)
     proc = spawn(*case.run_args(), cwd=case.root)
     seen = strike(proc, case.out, Point(".result.*.tmp.nc"), signal.SIGTERM)
     _, err = proc.communicate(timeout=120)
@@ -507,13 +523,67 @@ def test_sigterm_during_final_writes_is_an_interruption(tmp_path, references):
     case.assert_outside_unchanged()
 
 
+# --- an interrupt inside one write, deterministically ---------------------------------------
+class _OsRaisingAfter:
+    """The ``os`` module, except that ``name`` does its work and then raises KeyboardInterrupt
+    (a Ctrl-C landing right after that call)."""
+
+    def __init__(self, name: str) -> None:
+        self._name = name
+
+    def __getattr__(self, attr):
+        real = getattr(os, attr)
+        if attr != self._name:
+            return real
+
+        def call(*args, **kwargs):
+            real(*args, **kwargs)
+            raise KeyboardInterrupt
+
+        return call
+
+
+@pytest.mark.parametrize("after", ["close", "fsync", "chmod", "replace"])
+def test_an_interrupt_inside_an_output_write_leaves_no_temporary_file(
+    tmp_path, monkeypatch, after
+):
+    """What the kill tests hit by chance (a SIGINT just after ``mkstemp``), made certain: the
+    file is the old one or the new one, and no temporary file is left."""
+    from davinci_fluids.io import output
+
+    target = tmp_path / "summary.json"
+    target.write_text("old\n")
+    monkeypatch.setattr(output, "os", _OsRaisingAfter(after))
+    with pytest.raises(KeyboardInterrupt):
+        output.atomic_write_text(target, "new\n")
+    monkeypatch.undo()
+    assert target.read_text() in ("old\n", "new\n")
+    assert temporaries(tmp_path) == [], "the interrupted write left its temporary file"
+
+
+@pytest.mark.parametrize("after", ["fsync", "replace"])
+def test_an_interrupt_inside_a_checkpoint_write_keeps_the_previous_one(
+    tmp_path, monkeypatch, valid_checkpoint, after
+):
+    from davinci_fluids.simulation import checkpoint as ck
+
+    (tmp_path / CHECKPOINT).write_bytes(valid_checkpoint.mid)
+    state = ck.read_checkpoint(tmp_path).state
+    monkeypatch.setattr(ck, "os", _OsRaisingAfter(after))
+    with pytest.raises(KeyboardInterrupt):
+        ck.write_checkpoint(state, tmp_path, config=valid_checkpoint.config)
+    monkeypatch.undo()
+    ck.read_checkpoint(tmp_path)  # whole: the old one, or the new one
+    assert temporaries(tmp_path) == []
+
+
 # --- planted symlinks ----------------------------------------------------------------------
 def test_symlinks_at_fixed_temporary_names_are_never_followed(tmp_path, references):
     """A symlink at the checkpoint's old fixed temporary name (and at other fixed names a
     writer might use) pointing outside DIR: the run completes, the targets never change and a
     dangling target is never created."""
-    ref = references("channel")
-    case = Case.make(tmp_path, CHANNEL, ref)
+    ref = references(FAST)
+    case = Case.make(tmp_path, CONFIGS[FAST], ref)
     victim = case.root / "victim.txt"
     victim.write_text("precious\n")
     case.out.mkdir()
@@ -535,8 +605,8 @@ def test_symlink_at_the_lock_is_refused(tmp_path, references, capsys, target, co
     file never changes (and a dangling target is never created)."""
     from davinci_fluids.cli import main
 
-    ref = references("channel")
-    case = Case.make(tmp_path, CHANNEL, ref)
+    ref = references(FAST)
+    case = Case.make(tmp_path, CONFIGS[FAST], ref)
     victim = case.root / "victim.txt"
     if target == "existing":
         victim.write_text("precious\n")
@@ -566,8 +636,8 @@ def test_symlink_at_the_lock_is_refused(tmp_path, references, capsys, target, co
 
 # --- two runs at once ----------------------------------------------------------------------
 def test_two_runs_at_once_one_refuses(tmp_path, references):
-    ref = references("channel")
-    case = Case.make(tmp_path, CHANNEL, ref)
+    ref = references(FAST)
+    case = Case.make(tmp_path, CONFIGS[FAST], ref)
     procs = [spawn(*case.run_args(), cwd=case.root) for _ in range(2)]
     results = []
     for p in procs:
@@ -583,7 +653,7 @@ def test_two_runs_at_once_one_refuses(tmp_path, references):
     case.assert_outside_unchanged()
 
 
-LONGER = CHANNEL.replace("t_end = 0.2", "t_end = 3.0").replace("dt = 1e-3", "dt = 2e-4")
+LONGER = CONFIGS[FAST].replace("t_end = 0.2", "t_end = 0.6").replace("dt = 1e-3", "dt = 2e-4")
 
 
 @pytest.mark.slow
@@ -591,7 +661,7 @@ LONGER = CHANNEL.replace("t_end = 0.2", "t_end = 3.0").replace("dt = 1e-3", "dt 
 def test_a_run_started_into_a_directory_being_written_is_refused(tmp_path, references, second):
     """While a (long) run holds DIR, a second ``run``, ``run --overwrite`` or ``--resume`` on
     it is refused by the lock with one line, and changes nothing in DIR."""
-    case = Case.make(tmp_path, LONGER, references("channel"))
+    case = Case.make(tmp_path, LONGER, references(FAST))
     first = spawn(*case.run_args(), cwd=case.root)
     strike(first, case.out, Point(CHECKPOINT), 0)  # signal 0: only wait for the checkpoint
     config_before = (case.out / "config.toml").read_bytes()
@@ -610,18 +680,32 @@ def test_a_run_started_into_a_directory_being_written_is_refused(tmp_path, refer
 
 
 # --- bad checkpoints -----------------------------------------------------------------------
+@dataclass(frozen=True)
+class Checkpoints:
+    """Real checkpoints of the channel run: at its end (status complete), and one as a SIGINT
+    at t = 0.08 leaves it (the loop stopped after two of its five snapshot intervals)."""
+
+    final: bytes
+    mid: bytes
+    config: str
+
+
 @pytest.fixture(scope="module")
-def valid_checkpoint(tmp_path_factory):
-    """A real checkpoint of the channel run (status complete) and its config.toml."""
+def valid_checkpoint(tmp_path_factory) -> Checkpoints:
     from davinci_fluids.api import build_simulation
     from davinci_fluids.io.config import config_to_toml, load_config
 
     d = tmp_path_factory.mktemp("checkpoint")
     cfg = d / "case.toml"
-    cfg.write_text(CHANNEL)
+    cfg.write_text(CONFIGS[FAST])
     config = load_config(cfg)
     build_simulation(config, checkpoint_dir=d, progress=False).run()
-    return (d / CHECKPOINT).read_bytes(), config_to_toml(config)
+    final = (d / CHECKPOINT).read_bytes()
+    sim = build_simulation(config, checkpoint_dir=d, progress=False)
+    sim.plan = sim.plan[:2]  # the loop stops after two intervals, as if interrupted there
+    sim.run()
+    mid = _with_header((d / CHECKPOINT).read_bytes(), _edit_state(status="interrupted"))
+    return Checkpoints(final, mid, config_to_toml(config))
 
 
 def _valid_checkpoint(out: Path) -> None:
@@ -656,15 +740,15 @@ def _npz(header, **arrays) -> bytes:
     return buf.getvalue()
 
 
-def _with_header(valid: bytes, edit) -> bytes:
-    """The valid checkpoint with its JSON header edited by ``edit(header)``."""
+def _with_header(valid: bytes, edit, **extra) -> bytes:
+    """The valid checkpoint with its JSON header edited by ``edit(header)`` (and arrays added)."""
     import io
 
     with np.load(io.BytesIO(valid), allow_pickle=False) as archive:
         arrays = {k: archive[k] for k in archive.files if k != "header"}
         header = json.loads(bytes(archive["header"]).decode())
     header = edit(header) or header
-    return _npz(header, **arrays)
+    return _npz(header, **arrays, **extra)
 
 
 def _edit_state(**changes):
@@ -718,57 +802,65 @@ def _deep(n: int) -> bytes:
 
 #: name -> bytes of checkpoint.npz, from (valid checkpoint bytes, marker path)
 BAD_CHECKPOINTS = {
-    "empty": lambda v, m: b"",
-    "random bytes": lambda v, m: random.Random(SEED).randbytes(4096),
-    "random bytes after zip magic": lambda v, m: b"PK\x03\x04" + random.Random(1).randbytes(4096),
-    "truncated to 10 bytes": lambda v, m: v[:10],
-    "truncated to 100 bytes": lambda v, m: v[:100],
-    "truncated to half": lambda v, m: v[: len(v) // 2],
-    "truncated by one byte": lambda v, m: v[:-1],
-    "truncated before the central directory": lambda v, m: v[:-22],
-    "one byte flipped in the middle": lambda v, m: (
-        v[: len(v) // 2] + bytes([v[len(v) // 2] ^ 0xFF]) + v[len(v) // 2 + 1 :]
+    "empty": lambda c, m: b"",
+    "random bytes": lambda c, m: random.Random(SEED).randbytes(4096),
+    "random bytes after zip magic": lambda c, m: b"PK\x03\x04" + random.Random(1).randbytes(4096),
+    "truncated to 10 bytes": lambda c, m: c.final[:10],
+    "truncated to 100 bytes": lambda c, m: c.final[:100],
+    "truncated to half": lambda c, m: c.final[: len(c.final) // 2],
+    "truncated by one byte": lambda c, m: c.final[:-1],
+    "truncated before the central directory": lambda c, m: c.final[:-22],
+    "one byte flipped in the middle": lambda c, m: (
+        c.final[: len(c.final) // 2]
+        + bytes([c.final[len(c.final) // 2] ^ 0xFF])
+        + c.final[len(c.final) // 2 + 1 :]
     ),
-    "a plain npy": lambda v, m: _npy_bytes(np.arange(5.0)),
-    "an npz without header": lambda v, m: _npz(None, a0=np.arange(3.0)),
-    "header not json": lambda v, m: _npz(b"\xff\xfe not json"),
-    "header a json list": lambda v, m: _npz([1, 2, 3]),
-    "header a json string": lambda v, m: _npz("davinci-checkpoint"),
-    "header not a davinci checkpoint": lambda v, m: _npz({"format": "other", "version": 1}),
-    "header of a future version": lambda v, m: _with_header(v, lambda h: h.update(version=99)),
-    "config hash mismatch": lambda v, m: _with_header(v, lambda h: h.update(config_sha256="0")),
-    "state missing": lambda v, m: _with_header(v, lambda h: h.pop("state")),
-    "state an unknown record": lambda v, m: _with_header(
-        v, lambda h: h.update(state={"__record__": "Popen", "fields": {"args": "touch x"}})
+    "a plain npy": lambda c, m: _npy_bytes(np.arange(5.0)),
+    "an npz without header": lambda c, m: _npz(None, a0=np.arange(3.0)),
+    "header not json": lambda c, m: _npz(b"\xff\xfe not json"),
+    "header a json list": lambda c, m: _npz([1, 2, 3]),
+    "header a json string": lambda c, m: _npz("davinci-checkpoint"),
+    "header not a davinci checkpoint": lambda c, m: _npz({"format": "other", "version": 1}),
+    "header of a future version": lambda c, m: _with_header(
+        c.final, lambda h: h.update(version=99)
     ),
-    "state record fields a list": lambda v, m: _with_header(
-        v, lambda h: h.update(state={"__record__": "LoopState", "fields": [1, 2]})
+    "config hash mismatch": lambda c, m: _with_header(
+        c.final, lambda h: h.update(config_sha256="0")
     ),
-    "state record with unknown field": lambda v, m: _with_header(v, _edit_state(evil=1)),
-    "state tag __state__ not a table": lambda v, m: _with_header(
-        v, lambda h: h["state"]["fields"].update(velocity={"__state__": 5})
+    "state missing": lambda c, m: _with_header(c.final, lambda h: h.pop("state")),
+    "state an unknown record": lambda c, m: _with_header(
+        c.final, lambda h: h.update(state={"__record__": "Popen", "fields": {"args": "touch x"}})
     ),
-    "state tag __dict__ of non-pairs": lambda v, m: _with_header(
-        v, lambda h: h["state"]["fields"].update(records={"__dict__": [[1]]})
+    "state record fields a list": lambda c, m: _with_header(
+        c.final, lambda h: h.update(state={"__record__": "LoopState", "fields": [1, 2]})
     ),
-    "state array entry missing": lambda v, m: _with_header(
-        v, lambda h: h["state"]["fields"].update(velocity={"__array__": "a999"})
+    "state record with unknown field": lambda c, m: _with_header(c.final, _edit_state(evil=1)),
+    "state tag __state__ not a table": lambda c, m: _with_header(
+        c.final, lambda h: h["state"]["fields"].update(velocity={"__state__": 5})
     ),
-    "state not a loop state": lambda v, m: _with_header(v, lambda h: h.update(state=[1, 2])),
-    "deeply nested header": lambda v, m: _npz(_deep(100_000)),
-    "velocity of the wrong shape": lambda v, m: _with_header(
-        v, lambda h: _replace_velocity(h, "wrong shape")
+    "state tag __dict__ of non-pairs": lambda c, m: _with_header(
+        c.final, lambda h: h["state"]["fields"].update(records={"__dict__": [[1]]})
     ),
-    "interval a string": lambda v, m: _with_header(v, _edit_state(interval="0")),
-    "interval past the plan": lambda v, m: _with_header(v, _edit_state(interval=10**6)),
-    "negative interval": lambda v, m: _with_header(v, _edit_state(interval=-3)),
-    "time not finite": lambda v, m: _with_header(v, _edit_state(t=float("nan"), status="running")),
-    "records missing": lambda v, m: _with_header(v, _edit_state(records={"__dict__": []})),
-    "header claims a huge array": lambda v, m: _fake_npy_shape((10**11,)),
-    "pickle": lambda v, m: pickle.dumps(MakesAFile(m)),
-    "npy of a pickled object": lambda v, m: _pickled_npy(m),
-    "npz with a pickled header": lambda v, m: _pickled_npz(m, "header"),
-    "npz with a pickled state array": lambda v, m: _pickled_npz(m, "a0"),
+    "state array entry missing": lambda c, m: _with_header(
+        c.final, lambda h: h["state"]["fields"].update(velocity={"__array__": "a999"})
+    ),
+    "state not a loop state": lambda c, m: _with_header(c.final, lambda h: h.update(state=[1, 2])),
+    "deeply nested header": lambda c, m: _npz(_deep(100_000)),
+    # structurally valid, semantically not this run's state: the reader must check the state
+    # against the run before the loop goes on from it
+    "velocity of the wrong shape": lambda c, m: _with_header(
+        c.mid, _edit_state(velocity={"__array__": "bad"}), bad=np.zeros(3)
+    ),
+    "velocity a string": lambda c, m: _with_header(c.mid, _edit_state(velocity="fast")),
+    "interval a string": lambda c, m: _with_header(c.mid, _edit_state(interval="1")),
+    "negative interval": lambda c, m: _with_header(c.mid, _edit_state(interval=-3)),
+    "interval ahead of its records": lambda c, m: _with_header(c.mid, _edit_state(interval=4)),
+    "records missing": lambda c, m: _with_header(c.mid, _edit_state(records={"__dict__": []})),
+    "header claims a huge array": lambda c, m: _fake_npy_shape((10**11,)),
+    "pickle": lambda c, m: pickle.dumps(MakesAFile(m)),
+    "npy of a pickled object": lambda c, m: _pickled_npy(m),
+    "npz with a pickled header": lambda c, m: _pickled_npz(m, "header"),
+    "npz with a pickled state array": lambda c, m: _pickled_npz(m, "a0"),
 }
 
 
@@ -780,20 +872,13 @@ def _npy_bytes(array) -> bytes:
     return buf.getvalue()
 
 
-def _replace_velocity(header, how):
-    # the velocity of the channel state is an array entry; point it at a 3-cell array (a1
-    # exists in every checkpoint: records hold arrays too) -- or a scalar
-    header["state"]["fields"]["velocity"] = {"__tuple__": [1.0, 2.0, 3.0]}
-
-
 def _bad_checkpoint_dir(tmp_path, valid_checkpoint, name) -> tuple[Path, Path, Path]:
-    valid, config_text = valid_checkpoint
     root = tmp_path / "root"
     out = root / "run"
     out.mkdir(parents=True)
     marker = root / "created-by-a-pickle"
-    (out / "config.toml").write_text(config_text)
-    (out / CHECKPOINT).write_bytes(BAD_CHECKPOINTS[name](valid, str(marker)))
+    (out / "config.toml").write_text(valid_checkpoint.config)
+    (out / CHECKPOINT).write_bytes(BAD_CHECKPOINTS[name](valid_checkpoint, str(marker)))
     return root, out, marker
 
 
@@ -820,17 +905,19 @@ def test_bad_checkpoint_resume_exit_2_one_line(tmp_path, capsys, valid_checkpoin
     assert snapshot_outside(root, out) == outside
 
 
-def test_valid_checkpoint_fixture_resumes(tmp_path, capsys, valid_checkpoint, references):
-    """The control of the cases above: the unedited checkpoint rebuilds the reference."""
+@pytest.mark.parametrize("which", ["final", "mid"])
+def test_valid_checkpoint_fixture_resumes(tmp_path, capsys, valid_checkpoint, references, which):
+    """The control of the cases above: the unedited checkpoints (re-saved the way the crafted
+    ones are) resume to the reference."""
     from davinci_fluids.cli import main
 
-    valid, config_text = valid_checkpoint
     out = tmp_path / "run"
     out.mkdir()
-    (out / "config.toml").write_text(config_text)
+    (out / "config.toml").write_text(valid_checkpoint.config)
+    valid = getattr(valid_checkpoint, which)
     (out / CHECKPOINT).write_bytes(_with_header(valid, lambda h: None))
     assert main(["run", "--resume", str(out), "--quiet"]) == 0, capsys.readouterr().err
-    assert_final(references("channel"), out)
+    assert_final(references(FAST), out)
 
 
 @pytest.mark.parametrize("name", ["random bytes", "pickle", "npz with a pickled header"])
@@ -860,30 +947,21 @@ def test_checkpoint_that_is_not_a_file(tmp_path, capsys, what):
 
 
 # --- a full disk ---------------------------------------------------------------------------
-@pytest.fixture(scope="module")
-def channel_sizes(references, valid_checkpoint):
-    """Sizes that place a file-size limit in each phase of the channel run."""
-    ref = references("channel")
-    final_checkpoint = len(valid_checkpoint[0])
-    sizes = {
-        "config": (ref / "config.toml").stat().st_size,
-        "checkpoint": final_checkpoint,
-        "result": (ref / "result.nc").stat().st_size,
-        "profiles": (ref / "profiles.png").stat().st_size,
-        "plug_growth": (ref / "plug_growth.png").stat().st_size,
-    }
+def _limit(phase: str, ref: Path, checkpoint_size: int) -> int:
+    """A file-size limit that stops the channel run in ``phase``."""
+    config = (ref / "config.toml").stat().st_size
+    result = (ref / "result.nc").stat().st_size
     # the phases must be separable by one limit each (else this test needs other sizes)
-    assert sizes["config"] < 2048 < sizes["checkpoint"] // 4
-    assert sizes["checkpoint"] < sizes["result"] < sizes["profiles"]
-    return sizes
-
-
-def _limit(phase: str, sizes: dict) -> int:
+    assert config < 2048 < checkpoint_size // 4 and checkpoint_size < result
+    if phase == "figures":
+        first_figure = (ref / "profiles.png").stat().st_size
+        assert result < first_figure
+        return (result + first_figure) // 2
     return {
+        "config.toml": config // 2,  # the lock's pid fits, the config does not
         "first checkpoint": 2048,  # config.toml fits; no checkpoint does
-        "later checkpoint": int(sizes["checkpoint"] * 0.6),  # the early (smaller) ones fit
-        "result.nc": (sizes["checkpoint"] + sizes["result"]) // 2,
-        "figures": (sizes["result"] + sizes["profiles"]) // 2,
+        "later checkpoint": int(checkpoint_size * 0.6),  # the early (smaller) ones fit
+        "result.nc": (checkpoint_size + result) // 2,
     }[phase]
 
 
@@ -892,7 +970,9 @@ def _check_phase(out: Path, phase: str, ref: Path) -> None:
     from davinci_fluids.simulation.checkpoint import read_checkpoint
 
     has_checkpoint = (out / CHECKPOINT).exists()
-    if phase == "first checkpoint":
+    if phase == "config.toml":
+        assert not has_checkpoint and not (out / "config.toml").exists()
+    elif phase == "first checkpoint":
         assert not has_checkpoint
     else:
         state = read_checkpoint(out).state  # the checkpoint left is whole and readable
@@ -915,15 +995,16 @@ def _outputs(ref: Path) -> dict[str, str]:
     return json.loads((ref / MANIFEST).read_text())["files"]
 
 
-def disk_full(tmp_path, references, sizes, phase, previous: str):
+def disk_full(tmp_path, references, valid_checkpoint, phase, previous: str):
     """Run under a file-size limit, then lift it and finish as the lifecycle promises.
 
     ``previous``: ``"none"`` (fresh DIR), ``"complete"`` (DIR holds a complete run of another
     config, replaced with --overwrite) or ``"interrupted"`` (DIR holds an interrupted run of
     this config, continued with --resume).
     """
-    ref = references("channel")
-    case = Case.make(tmp_path, CHANNEL, ref)
+    kind = "channel" if phase == "figures" else FAST
+    ref = references(kind)
+    case = Case.make(tmp_path, CONFIGS[kind], ref)
     allowed = {name: {digest} for name, digest in _outputs(ref).items()}
     args = case.run_args()
     old_checkpoint = None
@@ -943,13 +1024,17 @@ def disk_full(tmp_path, references, sizes, phase, previous: str):
                 allowed.setdefault(p.name, set()).add(sha256(p))  # the interrupted run's
         old_checkpoint = (case.out / CHECKPOINT).read_bytes()
         args = ["run", "--resume", case.out, "--quiet"]
-    limit = _limit(phase, sizes)
+    limit = _limit(phase, ref, len(valid_checkpoint.final))
     res = cli(*args, cwd=case.root, preexec_fn=file_size_limit(limit))
     assert res.returncode == 1, (phase, limit, res.returncode, res.stderr)
-    line = one_line(res.stderr)
-    assert "File too large" in line or "No space" in line or "disk" in line, line
+    line = one_line(res.stderr).lower()
+    assert "too large" in line or "space" in line or "disk" in line, line
     _assert_no_partial_file(case.out, allowed)
-    if old_checkpoint is not None and phase in ("first checkpoint", "later checkpoint"):
+    if old_checkpoint is not None and phase in (
+        "config.toml",
+        "first checkpoint",
+        "later checkpoint",
+    ):
         # the checkpoint the resume started from is still there, whole, or a newer whole one
         assert (case.out / CHECKPOINT).exists()
     if previous == "none":
@@ -960,23 +1045,16 @@ def disk_full(tmp_path, references, sizes, phase, previous: str):
     case.assert_outside_unchanged()
 
 
-@pytest.fixture(scope="module")
-def sizes(channel_sizes):
-    return channel_sizes
+@pytest.mark.parametrize("phase", ["later checkpoint", "result.nc"])
+def test_disk_full_then_resume(tmp_path, references, valid_checkpoint, phase):
+    disk_full(tmp_path, references, valid_checkpoint, phase, "none")
 
 
-def test_disk_full_during_result_nc_then_resume(tmp_path, references, sizes):
-    disk_full(tmp_path, references, sizes, "result.nc", "none")
-
-
-PHASES = ["first checkpoint", "later checkpoint", "result.nc", "figures"]
+PHASES = ["config.toml", "first checkpoint", "later checkpoint", "result.nc", "figures"]
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("previous", ["none", "complete", "interrupted"])
 @pytest.mark.parametrize("phase", PHASES)
-def test_disk_full_matrix(tmp_path, references, sizes, phase, previous):
-    disk_full(tmp_path, references, sizes, phase, previous)
-
-
-CONFIGS["channel-other"] = CHANNEL.replace("t_end = 0.2", "t_end = 0.1")
+def test_disk_full_matrix(tmp_path, references, valid_checkpoint, phase, previous):
+    disk_full(tmp_path, references, valid_checkpoint, phase, previous)

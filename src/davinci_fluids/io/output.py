@@ -29,13 +29,14 @@ from davinci_fluids.analysis.section_records import PLUG_COLUMNS_2D
 def atomic_write(path: Path, write: Callable[[Path], None]) -> None:
     """Call ``write(tmp_path)`` and move the result onto ``path`` in one step."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    # keep the real suffix last: writers such as matplotlib pick the format from it
-    fd, tmp = tempfile.mkstemp(
-        prefix=f".{path.stem}.", suffix=f".tmp{path.suffix}", dir=path.parent
-    )
-    os.close(fd)
-    tmp_path = Path(tmp)
+    tmp_path: Path | None = None
     try:
+        # keep the real suffix last: writers such as matplotlib pick the format from it
+        fd, tmp = tempfile.mkstemp(
+            prefix=f".{path.stem}.", suffix=f".tmp{path.suffix}", dir=path.parent
+        )
+        tmp_path = Path(tmp)  # known before anything can fail, so that it is always removed
+        os.close(fd)
         write(tmp_path)
         with open(tmp_path, "rb+") as fh:  # on disk before it takes the real name
             os.fsync(fh.fileno())
@@ -45,7 +46,7 @@ def atomic_write(path: Path, write: Callable[[Path], None]) -> None:
         os.chmod(tmp_path, 0o666 & ~umask)
         os.replace(tmp_path, path)
     finally:
-        if tmp_path.exists():
+        if tmp_path is not None and tmp_path.exists():
             tmp_path.unlink()
 
 

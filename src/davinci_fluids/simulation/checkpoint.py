@@ -236,8 +236,11 @@ def read_checkpoint(directory: str | os.PathLike) -> Checkpoint:
     if not path.is_file():
         raise ConfigError("--resume", f"no checkpoint ({CHECKPOINT_NAME}) in {directory}")
     try:
+        _check_entry_sizes(path)
         with np.load(path, allow_pickle=False) as archive:
             header = json.loads(bytes(archive["header"]).decode())
+            if not isinstance(header, dict):
+                raise ValueError("its header is not a table")
             if header.get("format") != FORMAT:
                 raise ValueError("not a davinci checkpoint")
             if header.get("version") != FORMAT_VERSION:
@@ -249,8 +252,8 @@ def read_checkpoint(directory: str | os.PathLike) -> Checkpoint:
             config = str(header["config"])
             if hashlib.sha256(config.encode()).hexdigest() != header["config_sha256"]:
                 raise ValueError("its config does not match its own hash")
-    except (OSError, ValueError, KeyError, TypeError, zipfile.BadZipFile, EOFError,
-            UnicodeDecodeError, RecursionError) as exc:  # fmt: skip
+    except (OSError, ValueError, KeyError, TypeError, AttributeError, zipfile.BadZipFile,
+            EOFError, UnicodeDecodeError, RecursionError, MemoryError) as exc:  # fmt: skip
         raise ConfigError(
             "--resume", f"{path} is not a readable checkpoint ({type(exc).__name__}: {exc})"
         ) from None
@@ -258,6 +261,27 @@ def read_checkpoint(directory: str | os.PathLike) -> Checkpoint:
         raise ConfigError("--resume", f"{path} holds no loop state")
     return Checkpoint(state, config, header["config_sha256"], dict(header.get("inputs", {})),
                       str(header.get("package_version", "")))  # fmt: skip
+
+
+def _check_entry_sizes(path: Path) -> None:
+    """Refuse an archive whose arrays claim more bytes than their entries hold, before any
+    is allocated (a forged header must not make us allocate 90 GB)."""
+    with zipfile.ZipFile(path) as archive:
+        for info in archive.infolist():
+            if not info.filename.endswith(".npy"):
+                raise ValueError(f"unexpected entry {info.filename!r}")
+            with archive.open(info) as fh:
+                version = np.lib.format.read_magic(fh)
+                read = (np.lib.format.read_array_header_1_0 if version == (1, 0)
+                        else np.lib.format.read_array_header_2_0)  # fmt: skip
+                shape, _, dtype = read(fh)
+            if dtype.hasobject:
+                raise ValueError(f"entry {info.filename!r} holds Python objects")
+            claimed = int(np.prod(shape, dtype=object)) * dtype.itemsize
+            if claimed > info.file_size:
+                raise ValueError(
+                    f"entry {info.filename!r} claims {claimed} bytes in {info.file_size}"
+                )
 
 
 def load_checkpoint(directory: str | os.PathLike) -> LoopState:

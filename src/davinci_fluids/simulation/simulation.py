@@ -163,6 +163,53 @@ class Simulation:
                 inputs=self.input_hashes,
             )  # fmt: skip
 
+    def check_resumable(self, state: LoopState) -> None:
+        """Refuse (ConfigError, key ``--resume``) a loop state that does not fit this run: a
+        checkpoint is data from a file, so it is checked as input before the loop trusts it."""
+
+        def refuse(what: str) -> None:
+            raise ConfigError("--resume", f"the checkpoint does not fit this run: {what}")
+
+        if not isinstance(state, LoopState):
+            refuse("no loop state")
+        for name in ("interval", "step_in_interval", "steps_done"):
+            value = getattr(state, name)
+            if not isinstance(value, int) or isinstance(value, bool) or value < 0:
+                refuse(f"{name} is {value!r}")
+        if state.interval > len(self.plan):
+            refuse(f"interval {state.interval} beyond the plan's {len(self.plan)}")
+        if (
+            state.interval < len(self.plan)
+            and state.step_in_interval >= self.plan[state.interval][0]
+        ):
+            refuse(f"step {state.step_in_interval} beyond its interval")
+        if not isinstance(state.t, float) or not np.isfinite(state.t):
+            refuse(f"t is {state.t!r}")
+        if not isinstance(state.status, str):
+            refuse("its status is not text")
+        expected = self.initial
+        got = state.velocity
+        if isinstance(expected, State):
+            same = isinstance(got, State) and set(got) == set(expected) and all(
+                np.shape(got[k]) == np.shape(expected[k]) for k in expected
+            )  # fmt: skip
+        else:
+            same = (isinstance(got, np.ndarray) and got.shape == expected.shape
+                    and got.dtype.kind == "f")  # fmt: skip
+        if not same:
+            refuse("its state has the wrong fields, shape or type")
+        if not isinstance(state.records, dict) or set(state.records) != {
+            t.name for t in self.trackers
+        }:
+            refuse("its tracker records are not this run's trackers")
+        snaps = state.records.get("snapshots")
+        if snaps is not None:
+            count = getattr(snaps, "time", None)
+            if not isinstance(count, list) or len(count) != state.interval + 1:
+                refuse("its snapshots do not match its position in the plan")
+            if any(np.shape(v) != np.shape(expected) for v in snaps.velocity):
+                refuse("a snapshot has the wrong shape")
+
     def run(self, resume: LoopState | None = None) -> xr.Dataset:
         """Integrate to t_end (or until interrupted) and return the results Dataset.
 
@@ -173,6 +220,7 @@ class Simulation:
         """
         state = resume if resume is not None else self._fresh_state()
         if resume is not None:
+            self.check_resumable(resume)
             self.solver.set_state(resume.solver_state)
         self.state = state
         total = sum(steps for steps, _ in self.plan)

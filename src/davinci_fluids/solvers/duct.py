@@ -278,8 +278,19 @@ class DuctSolver:
         return {"dual": self._dual, "dual_dt": self._dual_dt}
 
     def set_state(self, state: dict[str, Any] | None) -> None:
-        if state:
-            self._dual, self._dual_dt = state["dual"], state["dual_dt"]
+        """Restore the warm-start dual of a checkpoint (checked: it is data from a file)."""
+        if not state:
+            return
+        dual = state.get("dual") if isinstance(state, dict) else None
+        dual_dt = state.get("dual_dt") if isinstance(state, dict) else None
+        ok = (
+            isinstance(dual, np.ndarray) and dual.ndim == 3 and dual.shape[1:] == self.mask.shape
+            and dual.dtype.kind == "f" and bool(np.all(np.isfinite(dual)))
+            and isinstance(dual_dt, float) and np.isfinite(dual_dt) and dual_dt > 0
+        )  # fmt: skip
+        if not ok:
+            raise ConfigError("--resume", "the checkpoint's warm-start dual does not fit this duct")
+        self._dual, self._dual_dt = dual, dual_dt
 
     def step(self, velocity: np.ndarray, t: float, dt: float) -> DuctStepResult:
         """Advance from t to t + dt by one certified implicit Euler step."""
