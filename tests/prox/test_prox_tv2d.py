@@ -502,3 +502,24 @@ def test_in_loop_polish_certificate_is_honest():
     dual = np.sum((w * kt)[mask]) - 0.5 * np.sum((kt**2)[mask]) - np.sum(b * q)
     assert (primal - dual) / primal <= 1e-8
     assert primal - dual == pytest.approx(info.gap_abs, rel=1e-5, abs=1e-12)
+
+
+@pytest.mark.parametrize("scheme", ["upwind", "iso"])
+def test_uniform_data_is_its_own_certified_minimiser_even_from_a_warm_start(scheme):
+    """A section that is one plug with nothing acting on it: P(w) = 0 is the minimum, so q = 0
+    certifies it exactly; from a warm-start dual both P and D tend to 0 together and their
+    relative gap never falls (the small-disk duct run of issue 9 stopped on that)."""
+    rng = np.random.default_rng(3)
+    n = 16
+    X, Y = centres(n)
+    mask = X**2 + Y**2 < 0.9
+    w = np.where(mask, 0.97, 0.0)
+    warm = rng.uniform(0.0, 1e-3, size=(4 if scheme == "upwind" else 2, n, n))
+    u, info = tv2d(w, 1e-3, mask=mask, scheme=scheme, tol=1e-8, dual0=warm)
+    assert info.converged and info.gap == 0.0 and info.iterations == 0
+    np.testing.assert_array_equal(u, w)
+    # a non-uniform neighbour is solved as usual
+    w2 = w.copy()
+    w2[n // 2, n // 2] += 1e-3
+    _, info2 = tv2d(w2, 1e-3, mask=mask, scheme=scheme, tol=1e-8)
+    assert info2.converged and info2.iterations > 0

@@ -18,6 +18,7 @@ from davinci_fluids.prox._tv2d_reference import (
     _valid_entries,
     interior_faces,
     project_all,
+    tv_value,
     wall_faces,
 )
 
@@ -455,6 +456,15 @@ def tv2d(
     opts = dict(tol=tol, max_iter=int(max_iter), check_every=int(check_every), polish=polish,
                 newton=bool(newton), multilevel=multilevel, coarse_tol=coarse_tol)  # fmt: skip
     e_s, e_m = _scale_exponents(*_scales(s))
+    if _data_is_optimal(s):
+        # P ≥ 0 everywhere and P(w) = 0: w is the minimiser, and q = 0 certifies it exactly.
+        # (A uniform plug that nothing acts on: from any other dual, as from a warm start, both
+        # P and D tend to 0 and their relative gap stays near 0/0, which no iteration certifies.)
+        info = TV2DInfo(gap=0.0, gap_abs=0.0, primal=0.0, iterations=0, converged=True,
+                        message="the data is its own minimiser (its TV and wall terms are 0)",
+                        dual=np.zeros((s.ndual, *s.shape)), scheme=s.scheme)  # fmt: skip
+        info.seconds = time.perf_counter() - start
+        return np.asarray(w, dtype=np.float64).copy(), info
     if e_s == 0 and e_m == 0:
         # the safe range: the problem is solved as given (bitwise as before the rescaling)
         q0 = None if dual0 is None else s.sanitize_dual(dual0)
@@ -464,6 +474,17 @@ def tv2d(
     out = np.where(s.inside_bool, u, np.asarray(w, dtype=np.float64))
     info.seconds = time.perf_counter() - start
     return out, info
+
+
+def _data_is_optimal(s: _Setup) -> bool:
+    """Whether the TV and wall terms of the data itself are exactly 0 (then P(w) = 0).
+
+    Only uniform data can have a zero TV on a connected section, so the exact evaluation runs
+    only then (one min and max otherwise: no cost on the problems that need solving)."""
+    values = s.w[s.inside_bool]
+    if values.size == 0 or values.min() != values.max():
+        return False
+    return tv_value(_reference_problem(s), s.w) == 0.0
 
 
 def _solve(s: _Setup, q0: np.ndarray | None, *, tol: float, max_iter: int, check_every: int,
