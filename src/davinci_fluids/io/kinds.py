@@ -89,7 +89,12 @@ def build_pipe(config: Config) -> Built:
     g = config.geometry
     material, forcing = _model(config, ("r",))
     _, right = config.walls.resolved()
-    channel = Channel(0.0, g.radius, g.cells, Wall(side="left"), _wall(right, "right"))
+    try:
+        channel = Channel(0.0, g.radius, g.cells, Wall(side="left"), _wall(right, "right"))
+    except ConfigError as exc:  # the radial interval is the pipe's radius: name its key
+        if exc.key != "geometry.x":
+            raise
+        raise ConfigError("geometry.radius", exc.message.replace("[0.0, ", "[0, ")) from None
     _channel_profiles(config, material, forcing, channel)
     stepper = ChannelGridSolver(material, forcing, channel, metric="radial")
     return Built(stepper, channel, {"material": material, "forcing": forcing},
