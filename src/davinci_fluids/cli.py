@@ -171,7 +171,13 @@ def _run(args) -> int:
     from davinci_fluids.api import build_simulation
     from davinci_fluids.io.config import config_to_toml
     from davinci_fluids.io.output import atomic_write_text
-    from davinci_fluids.io.rundir import RunLock, clear_previous_run, holds_run, prepare_directory
+    from davinci_fluids.io.rundir import (
+        RunLock,
+        clear_previous_run,
+        holds_run,
+        prepare_directory,
+        remove_stale_temporaries,
+    )
     from davinci_fluids.simulation.checkpoint import CHECKPOINT_NAME
 
     if args.resume:
@@ -188,6 +194,7 @@ def _run(args) -> int:
     )
     prepare_directory(out)
     with RunLock(out):
+        remove_stale_temporaries(out)  # a killed writer's leftovers (we hold the lock)
         present = holds_run(out)
         if present and not args.overwrite:
             if CHECKPOINT_NAME in present:
@@ -211,13 +218,14 @@ def _run(args) -> int:
 def _resume(args) -> int:
     from davinci_fluids.api import build_simulation, input_hashes
     from davinci_fluids.io.config import config_to_toml, load_config
-    from davinci_fluids.io.rundir import RunLock, read_manifest
+    from davinci_fluids.io.rundir import RunLock, read_manifest, remove_stale_temporaries
     from davinci_fluids.simulation.checkpoint import CHECKPOINT_NAME, read_checkpoint
 
     out = Path(args.resume)
     if not out.is_dir():
         raise ConfigError("--resume", f"{out} is not a run directory")
     with RunLock(out):
+        remove_stale_temporaries(out)  # a killed writer's leftovers (we hold the lock)
         if not (out / CHECKPOINT_NAME).exists():
             manifest = read_manifest(out)
             problems = manifest.verify(out) if manifest is not None else ["no manifest"]

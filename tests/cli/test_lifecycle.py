@@ -142,6 +142,7 @@ def test_a_fresh_run_refuses_a_directory_holding_another_run(tmp_path):
     cfg = write(tmp_path, SMALL)
     out = tmp_path / "out"
     assert davinci("run", str(cfg), "--out", str(out)).returncode == 0
+
     def files():  # the run's files (the lock records who holds it: not part of the run)
         return {p.name: p.read_bytes() for p in out.iterdir() if p.name != ".davinci.lock"}
 
@@ -288,3 +289,16 @@ def test_an_interrupt_before_the_loop_is_one_line(tmp_path, sig):
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err
     assert "Traceback" not in err and len(err.strip().splitlines()) == 1
+
+
+def test_resume_removes_what_a_killed_writer_left(tmp_path):
+    cfg = write(tmp_path, SMALL)
+    out = tmp_path / "out"
+    config = load_config(cfg)
+    build_simulation(config, checkpoint_dir=out).run()
+    (out / "config.toml").write_text(config_to_toml(config))
+    for name in (".result.abc123.tmp.nc", ".checkpoint.x1y2.tmp", ".summary.q.tmp.json"):
+        (out / name).write_bytes(b"partial")
+    (out / ".mine.tmp").write_text("not a davinci temporary")
+    assert davinci("run", "--resume", str(out), "--quiet").returncode == 0
+    assert sorted(p.name for p in out.glob(".*tmp*")) == [".mine.tmp"]

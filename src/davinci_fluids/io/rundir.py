@@ -133,6 +133,26 @@ def read_manifest(out: Path) -> Manifest | None:
         return None
 
 
+#: the names of the writers' temporary files: ``.<stem>.<random>.tmp<suffix>`` (outputs) and
+#: ``.checkpoint.<random>.tmp`` (checkpoints)
+_TEMPORARY_STEMS = ("result", "plugs", "summary", "config", "manifest", "profiles",
+                    "velocity_maps", "plug_growth", "checkpoint")  # fmt: skip
+
+
+def remove_stale_temporaries(out: Path) -> list[str]:
+    """Remove what a killed writer left (its temporary files), under the lock: no other
+    davinci process is writing DIR then.  Returns the names removed."""
+    removed = []
+    for path in out.iterdir():
+        name = path.name
+        stem = name[1:].split(".", 1)[0]
+        if (name.startswith(".") and stem in _TEMPORARY_STEMS and ".tmp" in name
+                and path.is_file() and not path.is_symlink()):  # fmt: skip
+            path.unlink()
+            removed.append(name)
+    return removed
+
+
 def clear_previous_run(out: Path) -> None:
     """Before ``--overwrite``: remove the marks of the previous run (its manifest first, so
     that a crash in between never leaves a manifest over replaced files)."""
@@ -150,5 +170,6 @@ __all__ = [
     "holds_run",
     "prepare_directory",
     "read_manifest",
+    "remove_stale_temporaries",
     "write_manifest",
 ]

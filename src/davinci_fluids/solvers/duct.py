@@ -289,7 +289,9 @@ class DuctSolver:
             and isinstance(dual_dt, float) and np.isfinite(dual_dt) and dual_dt > 0
         )  # fmt: skip
         if not ok:
-            raise ConfigError("--resume", "the checkpoint's warm-start dual does not fit this duct")
+            raise ConfigError(
+                "--resume", "the checkpoint's warm-start dual does not fit this duct"
+            )
         self._dual, self._dual_dt = dual, dual_dt
 
     def step(self, velocity: np.ndarray, t: float, dt: float) -> DuctStepResult:
