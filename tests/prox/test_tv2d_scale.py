@@ -169,15 +169,18 @@ def test_what_float64_cannot_certify_is_refused():
 
 
 def test_trivial_problems_stay_exact_at_every_scale():
-    """w = 0 (or a constant, free walls) is its own minimiser, certified with gap 0 — unless
-    λ/(m|w|) itself is beyond float64 (5e599 here), which is refused, not guessed."""
+    """w = 0 or a constant (free walls) is its own minimiser at every scale: P(w) = 0 is the
+    minimum of a sum of non-negative terms, so q = 0 certifies it exactly, with gap 0, even
+    where λ/(m|w|) (5e599 for m = w = 1e-300) is beyond float64."""
     for mass in (1e-300, 1.0, 1e300):
         for value in (0.0, 1e-300, 3.0, 1e300):
             u, info = tv2d(np.full((8, 8), value), 0.5, mass=mass)
-            if mass * value == 0.0 and value != 0.0:
-                assert not info.converged and "cannot certify" in info.message
-                continue
             assert info.converged and info.gap == 0.0 and np.all(u == value), (mass, value)
+    # a near-constant field at that extreme is not trivial, and is still refused honestly
+    w = np.full((8, 8), 1e-300)
+    w[3, 3] = 2e-300
+    _, info = tv2d(w, 0.5, mass=1e-300)
+    assert not info.converged and "cannot certify" in info.message
 
 
 # --------------------------------------------------------------------------- the duct solver

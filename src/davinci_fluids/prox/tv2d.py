@@ -456,6 +456,8 @@ def tv2d(
     opts = dict(tol=tol, max_iter=int(max_iter), check_every=int(check_every), polish=polish,
                 newton=bool(newton), multilevel=multilevel, coarse_tol=coarse_tol)  # fmt: skip
     e_s, e_m = _scale_exponents(*_scales(s))
+    if dual0 is not None:
+        s.sanitize_dual(dual0)  # refuse a warm start of the wrong shape whatever the data
     if _data_is_optimal(s):
         # P ≥ 0 everywhere and P(w) = 0: w is the minimiser, and q = 0 certifies it exactly.
         # (A uniform plug that nothing acts on: from any other dual, as from a warm start, both
