@@ -31,7 +31,7 @@ from davinci_fluids.io.config import (
     check_exact,
     check_pipe,
 )
-from davinci_fluids.io.registry import Built, Kind, register_kind
+from davinci_fluids.io.registry import Built, Kind, kind_of, register_kind
 from davinci_fluids.model.material import DaVinciMaterial, Forcing
 from davinci_fluids.model.profiles import as_profile
 from davinci_fluids.solvers.channel_grid import ChannelGridSolver
@@ -118,7 +118,7 @@ def _summary_events(ds) -> list:
 
 def summarize_channel(ds, config: Config) -> dict[str, Any]:
     """summary.json of a channel or pipe run: growth fits with the analytic laws."""
-    built = KINDS_BUILD[config.geometry.kind](config)
+    built = kind_of(config).build(config)
     material, channel = built.model["material"], built.domain
     rows = [
         {
@@ -228,8 +228,6 @@ def summarize_duct(ds, config: Config) -> dict[str, Any]:
         "version": __version__,
     }
 
-
-KINDS_BUILD = {"channel": build_channel, "pipe": build_pipe, "duct": build_duct}
 
 register_kind(Kind("channel", ChannelGeometry, build_channel, "1 - x**2", check_exact,
                    summarize_channel, driver=_fronts), replace=True)  # fmt: skip

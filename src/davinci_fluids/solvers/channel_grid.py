@@ -31,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-from davinci_fluids.analysis.budgets import Budget, BudgetIncrement, channel_increment
+from davinci_fluids.analysis.budgets import BudgetIncrement, channel_increment
 from davinci_fluids.domains.channel import Channel
 from davinci_fluids.errors import ConfigError
 from davinci_fluids.fields import FieldSpec
@@ -187,10 +187,6 @@ class ChannelGridSolver:
         """The term record of t = 0: no step has acted (NaN fluxes, zero forcing)."""
         return {"flux": np.full(self.x.size + 1, np.nan), "forcing_impulse": np.zeros(self.x.size)}
 
-    def blank_flux(self) -> np.ndarray:
-        """The face-flux record of t = 0 (no step has acted yet)."""
-        return self.blank_terms()["flux"]
-
     def get_state(self) -> None:
         """The stepper keeps no state between steps (checkpoints store nothing for it)."""
         return None
@@ -206,10 +202,6 @@ class ChannelGridSolver:
             before, report.velocity, self.mass, report.forcing_impulse, report.flux,
             self.wall_velocities(t_new), self.channel.periodic,
         )  # fmt: skip
-
-    def update_budget(self, budget: Budget, before: np.ndarray, result: StepResult, t_new) -> None:
-        """Accumulate one step into a :class:`~davinci_fluids.analysis.budgets.Budget`."""
-        budget.add(result.velocity, self.mass, self.budget_increment(before, result, t_new))
 
     def describe(self) -> dict[str, Any]:
         """The model and domain as config tables (provenance of runs built from Python)."""

@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 from scipy import ndimage
 
-from davinci_fluids.analysis.budgets import Budget, BudgetIncrement
+from davinci_fluids.analysis.budgets import BudgetIncrement
 from davinci_fluids.domains.duct import Duct
 from davinci_fluids.errors import ConfigError, SimulationError
 from davinci_fluids.fields import FieldSpec
@@ -235,10 +235,6 @@ class DuctSolver:
             "forcing_impulse": np.zeros(self.mask.shape),
         }
 
-    def blank_flux(self) -> np.ndarray:
-        """The flux record of t = 0 (no step has acted yet)."""
-        return self.blank_terms()["flux"]
-
     def describe(self) -> dict[str, Any]:
         """The model and domain as config tables (provenance of runs built from Python)."""
         return {
@@ -370,12 +366,6 @@ class DuctSolver:
             dissipation_friction=float(report.dissipation),
             dissipation_numerical=float(0.5 * np.sum(self.mass * (after - before) ** 2)),
         )
-
-    def update_budget(
-        self, budget: Budget, before: np.ndarray, result: DuctStepResult, t_new
-    ) -> None:
-        """Accumulate one step into a :class:`~davinci_fluids.analysis.budgets.Budget`."""
-        budget.add(result.velocity, self.mass, self.budget_increment(before, result, t_new))
 
     def _primal_of_dual(self, w, z_tv, q_wall) -> np.ndarray:
         """u(q) = w − M⁻¹Kᵀq, the primal the dual determines (0 outside the section)."""
