@@ -601,6 +601,10 @@ class Functional:
     """
 
     nonnegative: bool = False
+    #: ``f`` is +inf outside a domain (a barrier such as the plane's stored energy, infinite at
+    #: ρ ≥ ρ_c): an infinite primal value of an early iterate is then not a failure, the
+    #: driver iterates on until the primal iterate is inside the domain
+    barrier: bool = False
 
     def __call__(self, y: np.ndarray) -> float:
         raise NotImplementedError
@@ -859,6 +863,7 @@ class SeparableSum(Functional):
         sizes = [int(np.prod(s)) for s in self.shapes]
         self.offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(int)
         self.nonnegative = all(f.nonnegative for f in self.functionals)
+        self.barrier = any(f.barrier for f in self.functionals)
 
     def _split(self, y) -> list[np.ndarray]:
         y = np.asarray(y, dtype=np.float64)

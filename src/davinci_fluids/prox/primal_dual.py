@@ -469,61 +469,66 @@ def _iterate(prob: _Problem, q0: np.ndarray | None, tol: float, atol: float, max
         u = prob.primal_of(z)
         ev = prob.evaluate(u, q, z)
         polished = False
-        if not ev.finite:
+        outside = g.barrier and math.isinf(ev.primal) and math.isfinite(ev.dual)
+        if outside and it < max_iter:
+            # the primal iterate is outside the barrier's domain (+inf): not yet a candidate
+            ev = None
+        elif not ev.finite:
             return _Run(u, q, ev, it, False, (
                 f"not converged: the gap evaluation is not finite after {it} iterations "
                 "(magnitudes outside the float64 range; with rescale=False, rescale the "
                 "problem)"), restarts, False)  # fmt: skip
-        if exact_zero and ev.primal == 0.0:
-            ev = _Eval(0.0, 0.0, ev.dual, 0.0)
-            return _Run(u, q, ev, it, True, (
-                f"converged: P(u) = 0 after {it} iterations and P >= 0, so u is an exact "
-                "minimiser (u = w, K u = 0)"), restarts, False)  # fmt: skip
-        if ev.scale < _TINY:
-            return _Run(u, q, ev, it, False, (
-                f"not converged: |P| and |D| are below {_TINY:.0e} (P = {ev.primal:.3e}), so "
-                "the relative gap is meaningless (underflow); rescale the problem"), restarts,
-                False)  # fmt: skip
-        rel, rnd = ev.rel(ev.gap), ev.rel(ev.rounding)
-        target = max(tol * ev.scale, atol)
-        if polish is not None and ev.gap + ev.rounding > target and rel <= _POLISH_REACH * tol:
-            cand = _ldexp(np.asarray(polish(_ldexp(u, ks)), dtype=np.float64), -ks)
-            if cand.shape != u.shape:
-                raise ValueError(f"polish returned shape {cand.shape}, expected {u.shape}")
-            ev_c = prob.evaluate(cand, q, z)
-            if ev_c.finite and ev_c.rel(ev_c.gap) < rel:
-                u, ev, polished = cand, ev_c, True
-                rel, rnd = ev.rel(ev.gap), ev.rel(ev.rounding)
-                target = max(tol * ev.scale, atol)
-        best = min(best, rel)
-        hist_it.append(it)
-        hist_best.append(best)
-        if ev.gap + ev.rounding <= target:
-            how = " (polished primal)" if polished else ""
-            crit = (f"<= tol {tol:.1e}" if rel + rnd <= tol
-                    else f"within atol (absolute gap {ev.gap + ev.rounding:.3e}, normalised)")  # fmt: skip
-            return _Run(u, q, ev, it, True, (
-                f"converged: relative gap {rel:.3e} (+ round-off estimate {rnd:.1e}) {crit} "
-                f"after {it} iterations{how}"), restarts, polished)  # fmt: skip
-        if ev.rounding > target and it >= _MIN_ITER_FLOOR:
-            return _Run(u, q, ev, it, False, (
-                f"not converged: tol {tol:.1e} is below the round-off estimate {rnd:.1e} of the "
-                f"gap evaluation (relative gap {rel:.3e} after {it} iterations); float64 cannot "
-                "certify this tolerance for this problem"), restarts, polished)  # fmt: skip
-        if it >= max_iter:
-            return _Run(u, q, ev, it, False, (
-                f"not converged: max_iter={max_iter} reached with relative gap {rel:.3e} > tol "
-                f"{tol:.1e}"), restarts, polished)  # fmt: skip
-        if it >= _STALL_ROUNDOFF:
-            half = hist_best[int(np.searchsorted(hist_it, it // 2))]
-            near_floor = best <= 100.0 * rnd
-            if best > 0.9 * half and (near_floor or it >= _STALL_SLOW):
-                why = ("it is at the round-off floor of this problem" if near_floor
-                       else "raise max_iter or tol")  # fmt: skip
+        if ev is not None:
+            if exact_zero and ev.primal == 0.0:
+                ev = _Eval(0.0, 0.0, ev.dual, 0.0)
+                return _Run(u, q, ev, it, True, (
+                    f"converged: P(u) = 0 after {it} iterations and P >= 0, so u is an exact "
+                    "minimiser (u = w, K u = 0)"), restarts, False)  # fmt: skip
+            if ev.scale < _TINY:
                 return _Run(u, q, ev, it, False, (
-                    f"not converged: the relative gap stagnates at {best:.3e} (no 10% decrease "
-                    f"between iterations {it // 2} and {it}) above tol {tol:.1e}; {why}"),
-                    restarts, polished)  # fmt: skip
+                    f"not converged: |P| and |D| are below {_TINY:.0e} (P = {ev.primal:.3e}), so "
+                    "the relative gap is meaningless (underflow); rescale the problem"), restarts,
+                    False)  # fmt: skip
+            rel, rnd = ev.rel(ev.gap), ev.rel(ev.rounding)
+            target = max(tol * ev.scale, atol)
+            if polish is not None and ev.gap + ev.rounding > target and rel <= _POLISH_REACH * tol:
+                cand = _ldexp(np.asarray(polish(_ldexp(u, ks)), dtype=np.float64), -ks)
+                if cand.shape != u.shape:
+                    raise ValueError(f"polish returned shape {cand.shape}, expected {u.shape}")
+                ev_c = prob.evaluate(cand, q, z)
+                if ev_c.finite and ev_c.rel(ev_c.gap) < rel:
+                    u, ev, polished = cand, ev_c, True
+                    rel, rnd = ev.rel(ev.gap), ev.rel(ev.rounding)
+                    target = max(tol * ev.scale, atol)
+            best = min(best, rel)
+            hist_it.append(it)
+            hist_best.append(best)
+            if ev.gap + ev.rounding <= target:
+                how = " (polished primal)" if polished else ""
+                crit = (f"<= tol {tol:.1e}" if rel + rnd <= tol
+                        else f"within atol (absolute gap {ev.gap + ev.rounding:.3e}, normalised)")  # fmt: skip
+                return _Run(u, q, ev, it, True, (
+                    f"converged: relative gap {rel:.3e} (+ round-off estimate {rnd:.1e}) {crit} "
+                    f"after {it} iterations{how}"), restarts, polished)  # fmt: skip
+            if ev.rounding > target and it >= _MIN_ITER_FLOOR:
+                return _Run(u, q, ev, it, False, (
+                    f"not converged: tol {tol:.1e} is below the round-off estimate {rnd:.1e} of the "
+                    f"gap evaluation (relative gap {rel:.3e} after {it} iterations); float64 cannot "
+                    "certify this tolerance for this problem"), restarts, polished)  # fmt: skip
+            if it >= max_iter:
+                return _Run(u, q, ev, it, False, (
+                    f"not converged: max_iter={max_iter} reached with relative gap {rel:.3e} > tol "
+                    f"{tol:.1e}"), restarts, polished)  # fmt: skip
+            if it >= _STALL_ROUNDOFF:
+                half = hist_best[int(np.searchsorted(hist_it, it // 2))]
+                near_floor = best <= 100.0 * rnd
+                if best > 0.9 * half and (near_floor or it >= _STALL_SLOW):
+                    why = ("it is at the round-off floor of this problem" if near_floor
+                           else "raise max_iter or tol")  # fmt: skip
+                    return _Run(u, q, ev, it, False, (
+                        f"not converged: the relative gap stagnates at {best:.3e} (no 10% decrease "
+                        f"between iterations {it // 2} and {it}) above tol {tol:.1e}; {why}"),
+                        restarts, polished)  # fmt: skip
         for _ in range(min(check_every, max_iter - it)):
             t_new = 0.5 * (1.0 + math.sqrt(1.0 + 4.0 * t * t))
             beta = (t - 1.0) / t_new

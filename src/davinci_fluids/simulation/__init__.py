@@ -4,6 +4,7 @@ Importing this package registers the plug diagnostics (:mod:`.plug_trackers`); t
 itself (:mod:`.simulation`) imports no concrete solver and no concrete diagnostic.
 """
 
+from davinci_fluids.simulation import plane_trackers as _plane_trackers  # noqa: F401 (registers)
 from davinci_fluids.simulation import plug_trackers as _plug_trackers  # noqa: F401 (registers)
 from davinci_fluids.simulation.front_tracking import FrontTrackingSimulation
 from davinci_fluids.simulation.schedules import (

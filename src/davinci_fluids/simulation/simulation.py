@@ -117,6 +117,9 @@ class Simulation:
         #: SHA-256 of each input file by config key (checked when a checkpoint is resumed)
         self.input_hashes: dict[str, str] = dict(input_hashes or {})
         self.trackers: list[Tracker] = default_trackers()
+        if getattr(solver, "own_budgets", False):
+            # a stepper with several fields (the plane) keeps its own budget tracker
+            self.trackers = [t for t in self.trackers if t.name != "budgets"]
         for name in getattr(solver, "diagnostics", ()):
             if name not in DIAGNOSTICS:
                 raise ValueError(f"unknown diagnostic {name!r}; registered: {sorted(DIAGNOSTICS)}")

@@ -1,0 +1,244 @@
+r"""The plane's diagnostics: budgets every step, and at the end pressure, ψ, plugs and the step
+log (docs/plane.md, "Outputs").
+
+Budgets (:class:`PlaneTracker`) are accumulated every step from the stepper's ``total`` terms
+(their identities are in :mod:`davinci_fluids.solvers.plane.solver`) and sampled at output
+times; plugs, ψ and the plug forces are computed at the end from the snapshots, so a resumed
+run reproduces an uninterrupted one exactly.
+
+Plugs in the plane are connected sets of cells linked by *rigid links*: two neighbouring
+cells whose strain rates and the shear at the two nodes of their common face vanish within
+the certified precision (for the ``paper`` closure also the vorticity: its plugs are
+∇v = 0).  A plug's forces are the sums of the step's face impulses (pressure, friction,
+gravity and body force) over the faces inside the plug, divided by the step: since every
+interior impulse is the discrete divergence of a face or node stress, that sum *is* the
+boundary integral of the stresses just outside the plug ((NormalForce), (FrictionForce); a
+discrete Gauss theorem), and (Accel) divides it by the mass of the same faces.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
+
+from davinci_fluids.analysis.channel_records import records_to_variables
+from davinci_fluids.analysis.plugs_plane import (
+    PlaneTracking,
+    plane_plug_table,
+    plug_records_columns,
+    psi_plane,
+)
+from davinci_fluids.simulation.checkpoint import register_record_type
+from davinci_fluids.simulation.simulation import register_diagnostic
+from davinci_fluids.simulation.trackers import Contribution, Tracker, events_attribute
+
+#: budget series on time: name -> (units, long name)
+SERIES = {
+    "mass": ("kg m-1", "total mass ∫ρ dA (per unit depth)"),
+    "momentum_x": ("kg s-1", "total x momentum ∫ρv_x dA"),
+    "momentum_y": ("kg s-1", "total y momentum ∫ρv_y dA"),
+    "kinetic_energy": ("J m-1", "kinetic energy ∫½ρ|v|² dA"),
+    "stored_energy": ("J m-1", "stored energy ∫ρe(ρ) dA"),
+    "potential_energy": ("J m-1", "potential energy ∫ρ(−g·x) dA"),
+}
+#: cumulative series (sums of the steps' totals)
+CUMULATIVE = (
+    "friction_dissipation", "numerical_dissipation", "work_walls", "work_body_force",
+    "impulse_pressure_x", "impulse_pressure_y", "impulse_gravity_x", "impulse_gravity_y",
+    "impulse_body_force_x", "impulse_body_force_y", "impulse_friction_x", "impulse_friction_y",
+    "impulse_walls_x", "impulse_walls_y",
+)  # fmt: skip
+#: per-step log: name -> (term, units, long name)
+STEP_LOG = {
+    "step_residual": ("", "1", "outer residual of the paper closure's iteration (NaN: strain_rate)"),
+    "step_substeps": ("substeps", "1", "CFL substeps of the step"),
+    "step_smallest_substep": ("smallest_substep", "s", "smallest substep of the step"),
+    "step_outer_failures": ("outer_failures", "1", "substeps whose paper iteration did not converge"),
+}  # fmt: skip
+PLANE_PLUG_UNITS = {
+    "time": "s", "plug_id": "1", "cells": "1", "area": "m2", "mass": "kg m-1",
+    "centroid_x": "m", "centroid_y": "m", "velocity_x": "m s-1", "velocity_y": "m s-1",
+    "angular_velocity": "s-1", "normal_force_x": "N m-1", "normal_force_y": "N m-1",
+    "friction_force_x": "N m-1", "friction_force_y": "N m-1", "body_force_x": "N m-1",
+    "body_force_y": "N m-1", "acceleration_x": "m s-2", "acceleration_y": "m s-2",
+    "touches_wall": "1",
+}  # fmt: skip
+
+
+@register_record_type
+@dataclass
+class PlaneRecord:
+    """Running totals, samples at output times and the step log."""
+
+    totals: dict[str, float] = field(default_factory=dict)
+    samples: list[dict[str, float]] = field(default_factory=list)
+    steps: list[list[float]] = field(default_factory=list)
+
+
+def label_links(link_x: np.ndarray, link_y: np.ndarray, min_cells: int = 2) -> np.ndarray:
+    """Plug labels (0: none, 1..k) from the rigid links: connected components of the graph
+    whose edges are the links; a cell without any rigid link is in no plug."""
+    nx, ny = link_x.shape
+    idx = np.arange(nx * ny).reshape(nx, ny)
+    ex = np.nonzero(link_x > 0.5)
+    ey = np.nonzero(link_y > 0.5)
+    a = np.concatenate([idx[ex], idx[ey]])
+    b = np.concatenate([idx[(ex[0] + 1) % nx, ex[1]], idx[ey[0], (ey[1] + 1) % ny]])
+    graph = sp.coo_matrix((np.ones(a.size), (a, b)), shape=(nx * ny, nx * ny))
+    _, comp = connected_components(graph, directed=False)
+    linked = np.zeros(nx * ny, dtype=bool)
+    linked[a] = True
+    linked[b] = True
+    labels = np.zeros(nx * ny, dtype=np.int64)
+    sizes = np.bincount(comp[linked], minlength=comp.max() + 1) if linked.any() else []
+    next_label = 1
+    order = {}
+    for cell in np.nonzero(linked)[0]:  # number by first cell, in C order
+        c = comp[cell]
+        if sizes[c] < min_cells:
+            continue
+        if c not in order:
+            order[c] = next_label
+            next_label += 1
+        labels[cell] = order[c]
+    return labels.reshape(nx, ny)
+
+
+class PlaneTracker(Tracker):
+    """Budgets, the step log, pressure, ψ and plugs of a plane run (module docstring)."""
+
+    name = "plane"
+
+    def initialize(self, sim, state) -> PlaneRecord:
+        record = PlaneRecord(totals=dict.fromkeys(CUMULATIVE, 0.0))
+        record.samples.append({**sim.solver.energies(state.velocity), **record.totals})
+        return record
+
+    def handle(self, sim, state, step, record: PlaneRecord) -> None:
+        terms = step.report.terms
+        for name in CUMULATIVE:
+            record.totals[name] += float(terms[name].values)
+        cert = step.report.certificate
+        record.steps.append([
+            float(cert.residual) if cert is not None else np.nan,
+            *(float(terms[t].values) for t, _, _ in list(STEP_LOG.values())[1:]),
+        ])  # fmt: skip
+        if step.at_snapshot:
+            record.samples.append({**sim.solver.energies(step.report.velocity), **record.totals})
+
+    def finalize(self, sim, state) -> Contribution:
+        solver = sim.solver
+        record: PlaneRecord = state.records[self.name]
+        out = Contribution()
+        for name, (units, long_name) in SERIES.items():
+            out.variables[name] = ("time", np.array([s[name] for s in record.samples]),
+                                   {"units": units, "long_name": long_name})  # fmt: skip
+        from davinci_fluids.solvers.plane.solver import BUDGET_TERMS
+
+        for name in CUMULATIVE:
+            units, long_name = BUDGET_TERMS[name]
+            out.variables[name] = ("time", np.array([s[name] for s in record.samples]),
+                                   {"units": units, "long_name": f"cumulative {long_name.replace(' in the step', '').replace(' of the step', '')}"})  # fmt: skip
+        log = np.array(record.steps, dtype=float).reshape(-1, len(STEP_LOG))
+        for k, (name, (_, units, long_name)) in enumerate(STEP_LOG.items()):
+            out.variables[name] = ("step", log[:, k], {"units": units, "long_name": long_name})
+        snaps = state.records["snapshots"]
+        times = np.array(snaps.time)
+        rho = np.array([s["density"] for s in snaps.velocity])
+        vx = np.array([s["velocity_x"] for s in snaps.velocity])
+        vy = np.array([s["velocity_y"] for s in snaps.velocity])
+        dims = ("time", "x", "y")
+        with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
+            pressure = solver.eos.pressure(rho) + 0.5 * float(
+                np.trace(solver.material.background_stress)
+            )
+        out.variables["pressure"] = (dims, pressure, {"units": "Pa", "long_name":
+                                     "mean normal stress P(rho) + tr(sigma0)/2"})  # fmt: skip
+        lay = solver.layout
+        per = lay.periodic
+        psi = np.array([psi_plane(a, b, lay.hx, lay.hy, per) for a, b in zip(vx, vy, strict=True)])
+        out.variables["psi"] = (dims, psi, {"units": "s-2", "long_name":
+                                "psi = 1/2 sum_ij (d_i v_j)^2 (THEORY.md 2.3)"})  # fmt: skip
+        id_maps, rows, events = self._plugs(solver, snaps, times, rho, vx, vy)
+        out.variables["plug_id"] = (dims, id_maps, {"units": "1", "long_name":
+                                    "plug id (-1 outside plugs)"})  # fmt: skip
+        out.variables.update(records_to_variables(rows, PLANE_PLUG_UNITS,
+                                                  ("plug_id", "cells", "touches_wall")))  # fmt: skip
+        out.attrs["events"] = events_attribute(events)
+        out.attrs["plug_rule"] = ("cells joined by rigid links: both cells' D_xx, D_yy and the node "
+                                  "shear of their face below 4 eps/h (eps = sqrt(2 gap_abs / m_min))")  # fmt: skip
+        return out
+
+    def _plugs(self, solver, snaps, times, rho, vx, vy):
+        lay = solver.layout
+        grid = solver.grid
+        x, y = grid.centers(0), grid.centers(1)
+        tracking = PlaneTracking()
+        id_maps = np.full(rho.shape, -1, dtype=np.int32)
+        rows: list[dict] = []
+        links_x = snaps.term("rigid_links_x")
+        links_y = snaps.term("rigid_links_y")
+        imp_x = snaps.term("impulse_faces_x")
+        imp_y = snaps.term("impulse_faces_y")
+        step_dt = np.array(snaps.step_dt)
+        for n, t in enumerate(times):
+            if n == 0 or not np.all(np.isfinite(links_x[n])):
+                continue
+            labels = label_links(links_x[n], links_y[n])
+            ids = tracking.assign(labels, float(t))
+            id_maps[n] = ids
+            table = plane_plug_table(labels, rho[n], vx[n], vy[n], x=x, y=y, hx=lay.hx,
+                                     hy=lay.hy, periodic=lay.periodic, time=float(t))  # fmt: skip
+            forces = self._forces(solver, labels, rho[n], imp_x[n], imp_y[n], step_dt[n])
+            for rec in table:
+                label = rec.pop("label", None)
+                pid = int(ids[labels == label][0]) if label is not None else -1
+                f = forces.get(label, {})
+                row = {c: rec.get(c, np.nan) for c in plug_records_columns}
+                row.update(f)
+                row["plug_id"] = pid
+                row["time"] = float(t)
+                rows.append(row)
+        return id_maps, rows, tracking.events
+
+    @staticmethod
+    def _forces(solver, labels, rho, imp_x, imp_y, dt) -> dict[int, dict[str, float]]:
+        """Per plug: the face impulses inside it over the step, per unit time, and (Accel)
+        over the mass of the same faces (module docstring)."""
+        lay = solver.layout
+        lo_x, hi_x = lay.face_cells_x()
+        lo_y, hi_y = lay.face_cells_y()
+        mx, my = solver.face_masses(rho)
+        out: dict[int, dict[str, float]] = {}
+        nx, ny = lay.nx, lay.ny
+        lab_x_lo = np.where((lo_x >= 0)[:, None], labels[np.clip(lo_x, 0, nx - 1)], 0)
+        lab_x_hi = np.where((hi_x < nx)[:, None], labels[np.clip(hi_x, 0, nx - 1)], 0)
+        lab_y_lo = np.where((lo_y >= 0)[None, :], labels[:, np.clip(lo_y, 0, ny - 1)], 0)
+        lab_y_hi = np.where((hi_y < ny)[None, :], labels[:, np.clip(hi_y, 0, ny - 1)], 0)
+        for label in range(1, int(labels.max(initial=0)) + 1):
+            in_x = (lab_x_lo == label) & (lab_x_hi == label) & lay.free_u
+            in_y = (lab_y_lo == label) & (lab_y_hi == label) & lay.free_w
+            rec = {}
+            for k, part in enumerate(("normal_force", "friction_force", "body_force")):
+                rec[f"{part}_x"] = float(imp_x[k][in_x].sum() / dt)
+                rec[f"{part}_y"] = float(imp_y[k][in_y].sum() / dt)
+            mxs, mys = float(mx[in_x].sum()), float(my[in_y].sum())
+            fx = rec["normal_force_x"] + rec["friction_force_x"] + rec["body_force_x"]
+            fy = rec["normal_force_y"] + rec["friction_force_y"] + rec["body_force_y"]
+            rec["acceleration_x"] = fx / mxs if mxs > 0 else np.nan
+            rec["acceleration_y"] = fy / mys if mys > 0 else np.nan
+            out[label] = rec
+        return out
+
+
+def plane_tracker_for(stepper) -> Tracker:
+    """The plane's tracker (registered as the diagnostic ``"plane"``)."""
+    return PlaneTracker()
+
+
+register_diagnostic("plane", plane_tracker_for)
+
+__all__ = ["PlaneRecord", "PlaneTracker", "label_links"]

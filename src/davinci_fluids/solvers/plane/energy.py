@@ -1,0 +1,141 @@
+r"""The stored and potential energy of the new density, as a convex functional of the mass
+moved by the implicit step.
+
+The implicit step of the plane (docs/plane.md) minimises, over the new face velocities v,
+
+    ½‖v − w‖²_M + G(Δt·D v) + Δt·F(v) + Δt·(walls),
+
+where ``ρ^{n+1} = ρ^n − Δt·D v`` is (Continuity) in conservative form and
+
+    G(y) = Σ_c A [W(ρ_c − y_c) − W(ρ_c) + (−y_c) φ_c],   φ = −g·x,
+
+with ``W(ρ) = ρ e(ρ)`` the stored energy per volume of the equation of state (convex, +∞ at
+ρ ≥ ρ_c and at ρ < 0) and φ the gravitational potential per mass.  ``G`` is the change of the
+stored plus potential energy the step causes; its constant part is subtracted so that the
+relative duality gap does not depend on where the origin of φ or of e lies.  Because ``G`` is
++∞ outside ``0 ≤ ρ^{n+1} < ρ_c``, the minimiser never reaches the maximal density: that is how
+the congestion constraint of Maury's models holds here, with a stiff law instead of a hard
+projection.
+
+This module gives ``G`` the interface of a
+:class:`~davinci_fluids.prox.operators.Functional`: its conjugate, the proximal map of the
+conjugate and the Fenchel–Young gap, all per cell and in closed form given the equation of
+state's ``solve_shifted`` (the one scalar monotone equation h(r) + k r = z).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from davinci_fluids.prox.operators import Functional
+
+
+class StoredEnergy(Functional):
+    r"""``g(y) = G(y/α)`` with ``G`` as in the module docstring (``α`` balances the block).
+
+    Parameters
+    ----------
+    eos
+        The equation of state (:mod:`davinci_fluids.model.pressure`).
+    density
+        ρ^n per cell [kg m⁻³], flat.
+    potential
+        φ = −g·x per cell [J kg⁻¹], flat.
+    area
+        Cell area A [m²].
+    scale
+        α > 0: the operator block is ``α Δt D`` (so that its norm matches the other blocks).
+
+    Notes
+    -----
+    With ``r = ρ − y`` (the new density) and ``p = −Q/A − φ`` for a dual ``Q``:
+
+    - ``G*(Q) = ⟨Q + Aφ, ρ⟩ + Σ A [W(ρ) + W*(p)]``, finite for every Q (W is finite only on
+      [0, ρ_c]);
+    - ``prox_{σG*}(Y) = Y − σ(ρ − r)``, with ``r`` the root of ``h(r) + (σ/A) r =
+      (σρ − Y)/A − φ`` (monotone; ``r ∈ [0, ρ_c)``);
+    - Fenchel–Young: ``G(y) + G*(Q) − ⟨y, Q⟩ = Σ A [W(r) + W*(p) − r p] ≥ 0``, a sum of
+      non-negative terms (0 where p = h(r), i.e. where Q is the pressure dual of y).
+    """
+
+    nonnegative = False
+    barrier = True
+
+    def __init__(self, eos, density, potential, area: float, scale: float = 1.0):
+        self.eos = eos
+        self.rho = np.asarray(density, dtype=np.float64).ravel()
+        self.phi = np.asarray(potential, dtype=np.float64).ravel()
+        self.area = float(area)
+        self.scale = float(scale)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            self.w0 = eos.energy_density(self.rho)
+
+    # y is the scaled argument α·Δt·D v; Y = α Q'
+    def _value(self, y: np.ndarray) -> np.ndarray:
+        r = self.rho - y
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            w = self.eos.energy_density(r)
+        return self.area * (w - self.w0 - y * self.phi)
+
+    def __call__(self, y):
+        y = np.asarray(y, dtype=np.float64).ravel() / self.scale
+        return float(np.sum(self._value(y)))
+
+    def new_density(self, y: np.ndarray) -> np.ndarray:
+        """ρ^{n+1} = ρ^n − y for the scaled argument ``y`` (α Δt D v)."""
+        return self.rho - np.asarray(y, dtype=np.float64).ravel() / self.scale
+
+    def _p(self, Q: np.ndarray) -> np.ndarray:
+        return -Q / self.area - self.phi
+
+    def conjugate(self, q):
+        Q = np.asarray(q, dtype=np.float64).ravel() * self.scale
+        p = self._p(Q)
+        with np.errstate(over="ignore", invalid="ignore"):
+            return float(
+                np.sum((Q + self.area * self.phi) * self.rho)
+                + self.area * np.sum(self.eos.conjugate(p) + self.w0)
+            )
+
+    def proxdual(self, y, tau):
+        # prox of τ g*(q) with g*(q) = G*(α q): Q = prox_{τα² G*}(α y), q = Q/α
+        a = self.scale
+        Y = np.asarray(y, dtype=np.float64).ravel() * a
+        sigma = tau * a * a
+        z = (sigma * self.rho - Y) / self.area - self.phi
+        r = self.eos.solve_shifted(z, sigma / self.area)
+        Q = Y - sigma * (self.rho - r)
+        return (Q / a).reshape(np.shape(y))
+
+    def fenchel_young(self, y, q):
+        a = self.scale
+        yy = np.asarray(y, dtype=np.float64).ravel() / a
+        Q = np.asarray(q, dtype=np.float64).ravel() * a
+        r = self.rho - yy
+        p = self._p(Q)
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            terms = self.eos.energy_density(r) + self.eos.conjugate(p) - r * p
+        if not np.all(np.isfinite(terms)):
+            return np.inf
+        return float(self.area * np.sum(np.maximum(terms, 0.0)))
+
+    def project(self, q):
+        return np.asarray(q, dtype=np.float64)  # G* is finite everywhere
+
+    def sensitivity(self, z):
+        # |ΔG| ≤ Σ A (|h(ρ)| + |φ|) |δy| to first order, plus the round-off of W itself
+        zz = np.asarray(z, dtype=np.float64).ravel() / self.scale
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            h = np.abs(self.eos.enthalpy(np.clip(self.rho, 1e-300, None)))
+        h = np.where(np.isfinite(h), h, 0.0)
+        w = np.where(np.isfinite(self.w0), np.abs(self.w0), 0.0)
+        return float(self.area * np.sum((h + np.abs(self.phi)) * zz + w))
+
+    def rescaled(self, scale_exp, alpha_exp):  # pragma: no cover - the plane uses rescale=False
+        raise NotImplementedError("the plane's implicit step is solved without rescaling")
+
+    def __repr__(self):
+        return f"StoredEnergy({self.eos!r}, {self.rho.size} cells)"
+
+
+__all__ = ["StoredEnergy"]

@@ -1,0 +1,339 @@
+r"""The implicit step of the plane: pressure, gravity, friction and walls in one convex problem.
+
+Given the density ρ^n and the face velocities w after transport (plus the body-force impulse),
+the new face velocities v minimise (docs/plane.md, "The implicit step")
+
+.. math::
+
+    J(v) = ½‖v − w‖²_M + G(Δt\,D v)
+          + Δt \sum_{nodes} c_n\, κ_n |B v|_n
+          + Δt \sum_{wall faces} γ_w σ_{nn} ℓ |v_t − V_w|,
+
+- ``M``: face masses ``ρ_face hx hy`` (ρ_face the mean of the two cells);
+- ``D v = div(ρ̂ v)``: the conservative mass flux with the upwinded (MUSCL) face density ρ̂
+  of ρ^n, so ``ρ^{n+1} = ρ^n − Δt D v`` (Continuity);
+- ``G``: the change of stored and potential energy (:class:`StoredEnergy`), +∞ unless
+  ``0 ≤ ρ^{n+1} < ρ_c``; its gradient is the force ``−ρ̂ ∇(h(ρ^{n+1}) + φ)``, i.e. the
+  pressure gradient ``−∇P`` (ρ∇h = ∇P) and gravity ``ρ g``, implicit in ρ^{n+1};
+- ``|B v|_n``: the node groups of the strain-rate norm (:meth:`MacLayout.strain_operator`),
+  weights ``κ_n = √2 γ p_n hx hy (n/4)`` with ``p_n`` the mean normal stress of the cells
+  around the node (P(ρ^n) plus the isotropic part of σ⁰), lagged;
+- ``c_n``: 1 for ``closure = "strain_rate"`` (τ = √2γp D/|D|, THEORY.md §6); for
+  ``closure = "paper"``, ``√2|D|/|G|`` of the previous outer iterate (√2 where G = 0), so
+  that ``c √2 γ p D/|D| = 2γp D/|G|`` at the fixed point (THEORY.md §6);
+- walls: Coulomb traction ``γ_w σ_nn`` against the slip ``v_t − V_w`` of the tangential
+  velocity next to a frictional wall (``σ_nn = P + σ⁰_nn`` of the wall cells).
+
+``J`` is strongly convex in the M norm, so the step has one solution, found by the certified
+dual solver :func:`~davinci_fluids.prox.primal_dual.solve_certified` to a relative duality
+gap.  Energy: comparing ``J(v)`` with ``J(0)`` gives ``E^{n+1} ≤ E^n + work − Δt·F(v)``: the
+step never creates energy (its numerical dissipation is ``½‖v − w‖²_M`` and the convexity
+defect of G, both ≥ 0).  Well-balance: a state with ``v = 0`` optimal (a discrete hydrostatic
+or frictionally held state) is reproduced exactly by the next step, for every Δt, since the
+optimality condition at ``v = 0`` does not involve Δt.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from davinci_fluids.prox.operators import GroupNorm, WallTerm
+from davinci_fluids.prox.primal_dual import solve_certified
+from davinci_fluids.solvers.plane.energy import StoredEnergy
+from davinci_fluids.solvers.plane.mac import NODE_COMPONENTS, MacLayout, SparseOperator
+
+#: sides of the rectangle in the order the wall terms are stacked
+SIDES = ("left", "right", "bottom", "top")
+
+
+def minmod(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The minmod limiter: the smaller slope when ``a`` and ``b`` agree in sign, else 0."""
+    return np.where(a * b > 0, np.where(np.abs(a) < np.abs(b), a, b), 0.0)
+
+
+def upwind_face_density(layout: MacLayout, rho: np.ndarray, u: np.ndarray, w: np.ndarray,
+                        order: int = 2) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    r"""The face density ρ̂ of the mass flux: the value reconstructed on the upwind side of
+    each face (by the sign of the predicted velocity), piecewise linear with the minmod
+    limiter (``order = 2``, second order where ρ is smooth) or constant (``order = 1``).
+
+    The reconstruction stays between the neighbouring cell values, so ρ̂ ≥ 0; where the
+    predicted velocity is exactly 0 the face takes the mean of its two cells.  Non-periodic
+    box edges use a zero slope in the edge cell.
+    """
+
+    def along(field: np.ndarray, vel: np.ndarray, axis: int) -> np.ndarray:
+        f = np.moveaxis(field, axis, 0)
+        v = np.moveaxis(vel, axis, 0)
+        n = f.shape[0]
+        periodic = layout.periodic[axis]
+        if periodic:
+            left = np.roll(f, 1, axis=0)
+            right = np.roll(f, -1, axis=0)
+        else:
+            left = np.concatenate([f[:1], f[:-1]])
+            right = np.concatenate([f[1:], f[-1:]])
+        slope = minmod(f - left, right - f) if order == 2 else np.zeros_like(f)
+        high_edge = f + 0.5 * slope  # value at the cell's high face
+        low_edge = f - 0.5 * slope
+        nf = v.shape[0]
+        k = np.arange(nf)
+        lo = (k - 1) % n if periodic else np.clip(k - 1, 0, n - 1)
+        hi = k % n if periodic else np.clip(k, 0, n - 1)
+        from_low = high_edge[lo]
+        from_high = low_edge[hi]
+        mean = 0.5 * (f[lo] + f[hi])
+        out = np.where(v > 0, from_low, np.where(v < 0, from_high, mean))
+        return np.moveaxis(out, 0, axis)
+
+    return along(rho, u, 0), along(rho, w, 1)
+
+
+@dataclass
+class WallSpec:
+    """One side of the rectangle as the implicit step sees it."""
+
+    type: str  #: "periodic", "free" (free slip) or "frictional"
+    friction: float = 0.0  #: γ_w
+    velocity: float = 0.0  #: tangential wall velocity at the step's end time [m s⁻¹]
+
+
+@dataclass
+class ImplicitResult:
+    """What the implicit step returns (face arrays are full, walls included)."""
+
+    u: np.ndarray
+    w: np.ndarray
+    density: np.ndarray
+    dual: np.ndarray
+    gap: float
+    gap_abs: float
+    iterations: int
+    converged: bool
+    message: str
+    residual: float  #: outer residual of the `paper` closure (NaN for strain_rate)
+    outer: int  #: outer iterations
+    friction_dissipation: float  #: Δt F(v) + Δt Σ wall terms [J m⁻¹]
+    wall_work: float  #: work of the moving walls on the material [J m⁻¹]
+    impulse_pressure: np.ndarray  #: total (x, y) impulse of the pressure force [kg s⁻¹]
+    impulse_gravity: np.ndarray  #: total (x, y) impulse of gravity [kg s⁻¹]
+    impulse_friction: np.ndarray  #: total (x, y) impulse of interior friction [kg s⁻¹]
+    impulse_walls: np.ndarray  #: total (x, y) impulse of wall friction [kg s⁻¹]
+    closure_coefficient: np.ndarray | None  #: c per node (paper closure), for warm starts
+    face_flux_density: tuple[np.ndarray, np.ndarray]  #: ρ̂ on x- and y-faces
+    friction_face_force: tuple[np.ndarray, np.ndarray]  #: friction impulse per face
+    pressure_face_impulse: tuple[np.ndarray, np.ndarray]  #: pressure impulse per face
+    gravity_face_impulse: tuple[np.ndarray, np.ndarray]  #: gravity impulse per face
+
+
+def _face_sums(layout: MacLayout, impulse_vector: np.ndarray) -> np.ndarray:
+    return np.array([impulse_vector[: layout.n_u].sum(), impulse_vector[layout.n_u :].sum()])
+
+
+def implicit_step(
+    layout: MacLayout,
+    eos,
+    rho: np.ndarray,
+    u: np.ndarray,
+    w: np.ndarray,
+    dt: float,
+    *,
+    friction: float,
+    closure: str,
+    background_stress: np.ndarray,
+    walls: dict[str, WallSpec],
+    gravity: np.ndarray,
+    potential: np.ndarray,
+    body_impulse: tuple[np.ndarray, np.ndarray] | None = None,
+    tol: float = 1e-6,
+    max_iter: int = 20_000,
+    dual0: np.ndarray | None = None,
+    closure0: np.ndarray | None = None,
+    outer_tol: float | None = None,
+    max_outer: int = 30,
+    density_floor: float = 0.0,
+    order: int = 2,
+) -> ImplicitResult:
+    """One implicit step (see module docstring).
+
+    Parameters
+    ----------
+    layout
+        The MAC grid.
+    eos
+        Equation of state (P, W, h, W*, ``solve_shifted``).
+    rho, u, w
+        ρ^n (nx, ny) [kg m⁻³]; face velocities after transport [m s⁻¹].
+    dt
+        Step [s].
+    friction, closure, background_stress
+        γ, ``"paper"`` or ``"strain_rate"``, σ⁰ (2×2) [Pa].
+    walls
+        A :class:`WallSpec` per side.
+    gravity, potential
+        g (2,) [m s⁻²] (for the impulse report) and φ = −g·x per cell [J kg⁻¹].
+    body_impulse
+        Δt f / ρ_face added to ``w`` on each face [m s⁻¹], or None.
+    tol, max_iter, dual0
+        Certified relative gap, iteration cap, warm start (the previous step's dual).
+    closure0
+        The previous step's closure coefficient per node (paper closure).
+    outer_tol, max_outer
+        Outer fixed-point tolerance (relative change of v in the M norm) and cap (paper).
+    density_floor
+        Lower bound of the face masses' density [kg m⁻³] (vacuum faces keep a tiny inertia).
+    order
+        1 or 2: reconstruction order of ρ̂.
+    """
+    nx, ny = layout.nx, layout.ny
+    A = layout.area
+    fx, fy = layout.face_average(rho)
+    mass = layout.join(np.maximum(fx, density_floor), np.maximum(fy, density_floor)) * A
+    data = layout.join(u, w)
+    if body_impulse is not None:
+        data = data + layout.join(*body_impulse)
+    rhat_x, rhat_y = upwind_face_density(layout, rho, u, w, order)
+    Dmat = layout.divergence_matrix(rhat_x, rhat_y) * dt
+    B = layout.strain_operator()
+    pressure = eos.pressure(rho)
+    p_iso = pressure + 0.5 * float(np.trace(background_stress))
+    cells, count, _ = layout.node_cells()
+    p_cells = p_iso.ravel()
+    p_node = np.where(cells >= 0, p_cells[np.maximum(cells, 0)], 0.0).sum(axis=2) / np.maximum(
+        count, 1
+    )
+    kappa = np.sqrt(2.0) * friction * p_node * A * count / 4.0 * dt  # (nnx, nny)
+
+    # blocks balanced to unit norm bounds: the dual step is then one step for all of them
+    Dop = SparseOperator(Dmat)
+    alpha = 1.0 / Dop.norm_bound() if Dop.norm_bound() > 0 else 1.0
+    Bop = SparseOperator(B)
+    beta = 1.0 / Bop.norm_bound() if Bop.norm_bound() > 0 else 1.0
+    stored = StoredEnergy(eos, rho, potential, A, scale=alpha)
+    ops = [SparseOperator(Dmat * alpha)]
+    ops.append(SparseOperator(B * beta, range_shape=(B.shape[0] // NODE_COMPONENTS,
+                                                     NODE_COMPONENTS)))  # fmt: skip
+    wall_rows = []
+    for side in SIDES:
+        spec = walls[side]
+        if spec.type != "frictional" or spec.friction <= 0:
+            continue
+        sel, wc = layout.wall_slip(side)
+        normal = 0 if side in ("left", "right") else 1
+        sigma_nn = 0.5 * (pressure.ravel()[wc[:, 0]] + pressure.ravel()[wc[:, 1]]) + float(
+            background_stress[normal, normal]
+        )
+        length = layout.hy if normal == 0 else layout.hx
+        wall_rows.append((side, sel, dt * spec.friction * np.maximum(sigma_nn, 0.0) * length,
+                          spec.velocity))  # fmt: skip
+    if wall_rows:
+        Wmat = sp.vstack([r[1] for r in wall_rows]).tocsr()
+        Wcoef = np.concatenate([r[2] for r in wall_rows])
+        Wval = np.concatenate([np.full(r[1].shape[0], r[3]) for r in wall_rows])
+        ops.append(SparseOperator(Wmat))
+    outer_tol = max(10.0 * tol, 1e-10) if outer_tol is None else outer_tol
+
+    def solve(coef: np.ndarray, q0):
+        fns_k = [stored, GroupNorm((kappa * coef).ravel() / beta, group_axes=(1,))]
+        if wall_rows:
+            fns_k.append(WallTerm(Wcoef, Wval))
+        # absolute target: the energy scale of the step, i.e. the kinetic energy of the data
+        # and of what gravity gives in one step, plus the work friction can do at that speed
+        # over a cell (the friction terms are first order in a velocity error, so a gap
+        # relative to this scale bounds the velocity error by about tol · v_ref)
+        g_speed = float(np.hypot(*gravity)) * dt
+        v_ref = float(np.max(np.abs(data), initial=0.0)) + g_speed
+        if wall_rows:
+            v_ref = max(v_ref, float(np.max(np.abs(Wval), initial=0.0)))
+        e_ref = 0.5 * float(np.sum(mass * (np.abs(data) + g_speed) ** 2))
+        e_ref += v_ref / min(layout.hx, layout.hy) * float(np.sum(kappa * coef))
+        if wall_rows:
+            e_ref += v_ref * float(np.sum(Wcoef))
+        return solve_certified(mass, data, ops, fns_k, tol=tol, max_iter=max_iter, dual0=q0,
+                               rescale=False, atol=tol * e_ref)  # fmt: skip
+
+    Vop = layout.vorticity_operator() if closure == "paper" else None
+    if closure == "paper":
+        coef = np.full(layout.nodes, np.sqrt(2.0)) if closure0 is None else closure0.copy()
+    else:
+        coef = np.ones(layout.nodes)
+    res = solve(coef, dual0)
+    iterations = res.iterations
+    residual = float("nan")
+    outer = 1
+    if closure == "paper":
+        v_prev = res.u
+        for _ in range(max_outer):
+            outer += 1
+            coef = _paper_coefficient(
+                B, Vop, res.u, layout, tol_g=_rigid_tolerance(res, mass, layout)
+            )
+            res = solve(coef, res.dual)
+            iterations += res.iterations
+            norm = max(float(np.sqrt(np.sum(mass * res.u**2))),
+                       float(np.sqrt(np.sum(mass * data**2))), 1e-300)  # fmt: skip
+            residual = float(np.sqrt(np.sum(mass * (res.u - v_prev) ** 2))) / norm
+            v_prev = res.u
+            if residual <= outer_tol or not res.converged:
+                break
+    v = res.u
+    un, wn = layout.split(v)
+    y = Dmat @ v
+    rho_new = (rho.ravel() - y).reshape(nx, ny)
+    # impulses of each block: M (v − w) = −Σ K_bᵀ q_b
+    parts = ops[0].range_shape, ops[1].range_shape
+    n0 = int(np.prod(parts[0]))
+    n1 = int(np.prod(parts[1]))
+    q = res.dual.ravel()
+    q_p, q_f, q_w = q[:n0], q[n0 : n0 + n1], q[n0 + n1 :]
+    imp_p_total = -(ops[0].adjoint(q_p))  # pressure + gravity (scaled block)
+    # split gravity from pressure: the gravity part of the dual is −A φ (per cell, unscaled)
+    imp_g = -(Dmat.T @ (-A * potential.ravel()))
+    imp_p = imp_p_total - imp_g
+    imp_f = -(ops[1].adjoint(q_f))
+    imp_w = -(ops[2].adjoint(q_w)) if wall_rows else np.zeros_like(v)
+    fric = float(
+        np.sum(
+            (kappa * coef).ravel() * np.linalg.norm((B @ v).reshape(-1, NODE_COMPONENTS), axis=1)
+        )
+    )
+    wall_work = 0.0
+    if wall_rows:
+        slip = Wmat @ v - Wval
+        fric += float(np.sum(Wcoef * np.abs(slip)))
+        # the wall's impulse on the material is −q_w; its work at the wall speed
+        wall_work = float(np.sum(-q_w * Wval))
+    return ImplicitResult(
+        u=un, w=wn, density=rho_new, dual=res.dual, gap=res.gap, gap_abs=res.gap_abs,
+        iterations=iterations, converged=res.converged, message=res.message,
+        residual=residual, outer=outer, friction_dissipation=fric, wall_work=wall_work,
+        impulse_pressure=_face_sums(layout, imp_p), impulse_gravity=_face_sums(layout, imp_g),
+        impulse_friction=_face_sums(layout, imp_f), impulse_walls=_face_sums(layout, imp_w),
+        closure_coefficient=coef if closure == "paper" else None,
+        face_flux_density=(rhat_x, rhat_y), friction_face_force=layout.split(imp_f),
+        pressure_face_impulse=layout.split(imp_p), gravity_face_impulse=layout.split(imp_g),
+    )  # fmt: skip
+
+
+def _rigid_tolerance(res, mass: np.ndarray, layout: MacLayout) -> float:
+    """The strain rate below which a node counts as rigid: the certified velocity error
+    ε = √(2 gap_abs / m_min) over the cell size."""
+    eps = np.sqrt(2.0 * max(res.gap_abs, 0.0) / float(mass.min()))
+    return 4.0 * eps / min(layout.hx, layout.hy)
+
+
+def _paper_coefficient(B, Vop, v: np.ndarray, layout: MacLayout, tol_g: float) -> np.ndarray:
+    r"""``c = √2 |D|/|G|`` per node from the iterate ``v`` (√2 where |G| ≤ tol_g: the
+    set-valued capacity of the paper's closure at ∇v = 0, |2 sym T| ≤ 2)."""
+    groups = (B @ v).reshape(*layout.nodes, NODE_COMPONENTS)
+    d = np.linalg.norm(groups, axis=2)
+    wv = np.abs(Vop @ v).reshape(layout.nodes)
+    g = np.sqrt(d * d + wv * wv)
+    return np.where(g > tol_g, np.sqrt(2.0) * d / np.where(g > 0, g, 1.0), np.sqrt(2.0))
+
+
+__all__ = ["SIDES", "ImplicitResult", "WallSpec", "implicit_step", "minmod",
+           "upwind_face_density"]  # fmt: skip

@@ -1,0 +1,378 @@
+r"""The staggered (MAC) discretisation of the plane: where each unknown lives, and the sparse
+linear maps of the implicit step.
+
+Layout (arrays indexed ``[i, j]`` = (x_i, y_j), axis 0 is x)
+------------------------------------------------------------
+- density ρ and pressure P: cell centres, shape ``(nx, ny)``;
+- ``u = v_x`` on the x-faces, shape ``(nfx, ny)``: face ``k`` lies at ``x0 + k hx`` between
+  cells ``k − 1`` and ``k``; ``nfx = nx + 1`` with walls at ``k = 0`` and ``k = nx`` (there
+  ``u = 0``: no normal flow), or ``nfx = nx`` on a periodic x (cell ``−1`` is cell ``nx − 1``);
+- ``w = v_y`` on the y-faces, shape ``(nx, nfy)``, the same way along y;
+- nodes (cell corners) ``(k, l)`` at ``(x0 + k hx, y0 + l hy)``, shape ``(nnx, nny)`` with
+  ``nnx = nfx``: the shear ``∂_y u + ∂_x w`` lives there, each term a compact difference.
+
+The unknowns of the implicit step are the *free* face velocities (every face but the wall
+ones), flattened as ``[u_free.ravel(), w_free.ravel()]``.
+
+Why MAC: the pressure gradient and the divergence are compact and adjoint to each other, so a
+discrete hydrostatic state is exactly static (no checkerboard mode, no Rhie–Chow
+stabilisation), and a rigid motion (translation or rotation) has exactly zero discrete strain
+rate: ``D_xx = D_yy = 0`` at every cell and ``D_xy = ½(∂_y u + ∂_x w) = 0`` at every node.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+import scipy.sparse as sp
+
+from davinci_fluids.prox.operators import LinearOperator
+
+#: components of one node group of the strain-rate norm: √2·D_xy, then D_xx and D_yy of the
+#: four cells around the node (see :meth:`MacLayout.strain_operator`)
+NODE_COMPONENTS = 9
+
+
+@dataclass(frozen=True)
+class MacLayout:
+    """Sizes and index maps of a MAC grid over ``[x0, x1] × [y0, y1]``.
+
+    Parameters
+    ----------
+    nx, ny
+        Cells along x and y.
+    hx, hy
+        Cell widths [m].
+    periodic
+        (x periodic, y periodic).
+    """
+
+    nx: int
+    ny: int
+    hx: float
+    hy: float
+    periodic: tuple[bool, bool]
+
+    # --- sizes ------------------------------------------------------------------------------
+    @property
+    def nfx(self) -> int:
+        """x-faces per row."""
+        return self.nx if self.periodic[0] else self.nx + 1
+
+    @property
+    def nfy(self) -> int:
+        """y-faces per column."""
+        return self.ny if self.periodic[1] else self.ny + 1
+
+    @property
+    def area(self) -> float:
+        """Cell area hx·hy [m²]."""
+        return self.hx * self.hy
+
+    @cached_property
+    def free_u(self) -> np.ndarray:
+        """Boolean ``(nfx, ny)``: x-faces whose velocity is an unknown (not a wall face)."""
+        free = np.ones((self.nfx, self.ny), dtype=bool)
+        if not self.periodic[0]:
+            free[0] = free[-1] = False
+        return free
+
+    @cached_property
+    def free_w(self) -> np.ndarray:
+        """Boolean ``(nx, nfy)``: y-faces whose velocity is an unknown."""
+        free = np.ones((self.nx, self.nfy), dtype=bool)
+        if not self.periodic[1]:
+            free[:, 0] = free[:, -1] = False
+        return free
+
+    @property
+    def n_u(self) -> int:
+        """Free x-face unknowns."""
+        return int(self.free_u.sum())
+
+    @property
+    def n_w(self) -> int:
+        """Free y-face unknowns."""
+        return int(self.free_w.sum())
+
+    @property
+    def n_unknowns(self) -> int:
+        """Length of the unknown vector ``[u_free, w_free]``."""
+        return self.n_u + self.n_w
+
+    # --- unknown vector <-> face arrays ----------------------------------------------------
+    def split(self, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Full face arrays ``(u (nfx, ny), w (nx, nfy))`` from the unknown vector (walls 0)."""
+        u = np.zeros((self.nfx, self.ny))
+        w = np.zeros((self.nx, self.nfy))
+        u[self.free_u] = v[: self.n_u]
+        w[self.free_w] = v[self.n_u :]
+        return u, w
+
+    def join(self, u: np.ndarray, w: np.ndarray) -> np.ndarray:
+        """The unknown vector of full face arrays (wall entries dropped)."""
+        return np.concatenate([u[self.free_u], w[self.free_w]])
+
+    @cached_property
+    def _u_index(self) -> np.ndarray:
+        """Index of each x-face in the unknown vector (−1 at walls)."""
+        idx = -np.ones((self.nfx, self.ny), dtype=np.int64)
+        idx[self.free_u] = np.arange(self.n_u)
+        return idx
+
+    @cached_property
+    def _w_index(self) -> np.ndarray:
+        idx = -np.ones((self.nx, self.nfy), dtype=np.int64)
+        idx[self.free_w] = self.n_u + np.arange(self.n_w)
+        return idx
+
+    # --- neighbours -------------------------------------------------------------------------
+    def right_face(self, i: np.ndarray) -> np.ndarray:
+        """x-face index on the high side of cell column ``i``."""
+        return (i + 1) % self.nfx if self.periodic[0] else i + 1
+
+    def top_face(self, j: np.ndarray) -> np.ndarray:
+        """y-face index on the high side of cell row ``j``."""
+        return (j + 1) % self.nfy if self.periodic[1] else j + 1
+
+    def face_cells_x(self) -> tuple[np.ndarray, np.ndarray]:
+        """For each x-face ``(k, j)``: the cell columns on its low and high side (−1 or nx
+        where the face is a wall), shape ``(nfx,)`` each."""
+        k = np.arange(self.nfx)
+        low = (k - 1) % self.nx if self.periodic[0] else k - 1
+        high = k % self.nx if self.periodic[0] else k
+        return low, high
+
+    def face_cells_y(self) -> tuple[np.ndarray, np.ndarray]:
+        """For each y-face row ``l``: the cell rows below and above it."""
+        ll = np.arange(self.nfy)
+        low = (ll - 1) % self.ny if self.periodic[1] else ll - 1
+        high = ll % self.ny if self.periodic[1] else ll
+        return low, high
+
+    # --- interpolation ------------------------------------------------------------------------
+    def face_average(self, cell: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Arithmetic face averages of a cell field on x- and y-faces (walls: the inside
+        cell's value)."""
+        lo, hi = self.face_cells_x()
+        lo_c, hi_c = np.clip(lo, 0, self.nx - 1), np.clip(hi, 0, self.nx - 1)
+        fx = 0.5 * (cell[lo_c] + cell[hi_c])
+        lo, hi = self.face_cells_y()
+        lo_c, hi_c = np.clip(lo, 0, self.ny - 1), np.clip(hi, 0, self.ny - 1)
+        fy = 0.5 * (cell[:, lo_c] + cell[:, hi_c])
+        return fx, fy
+
+    def cell_velocity(self, u: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Cell-centred velocity: the mean of each cell's two faces."""
+        i = np.arange(self.nx)
+        j = np.arange(self.ny)
+        return (0.5 * (u[i] + u[self.right_face(i)]), 0.5 * (w[:, j] + w[:, self.top_face(j)]))
+
+    # --- linear maps ------------------------------------------------------------------------
+    def divergence_matrix(self, flux_x: np.ndarray, flux_y: np.ndarray) -> sp.csr_matrix:
+        r"""``(ncells × n_unknowns)``: v ↦ Σ_faces (out − in) of ``flux · v`` per cell area,
+
+        (div F)_ij = (F_{i+1,j} − F_{i,j})/hx + (G_{i,j+1} − G_{i,j})/hy,
+
+        with ``F = flux_x u`` and ``G = flux_y w`` (face weights, e.g. the upwinded density
+        ρ̂, so that ``ρ^{n+1} = ρ^n − Δt · (D v)``, the conservative form of (Continuity)).
+        """
+        nx, ny = self.nx, self.ny
+        rows, cols, vals = [], [], []
+        cell = np.arange(nx * ny).reshape(nx, ny)
+        I, J = np.meshgrid(np.arange(nx), np.arange(ny), indexing="ij")
+        for sign, face_i in ((1.0, self.right_face(I)), (-1.0, I)):
+            idx = self._u_index[face_i, J]
+            ok = idx >= 0
+            rows.append(cell[ok])
+            cols.append(idx[ok])
+            vals.append(sign * flux_x[face_i, J][ok] / self.hx)
+        for sign, face_j in ((1.0, self.top_face(J)), (-1.0, J)):
+            idx = self._w_index[I, face_j]
+            ok = idx >= 0
+            rows.append(cell[ok])
+            cols.append(idx[ok])
+            vals.append(sign * flux_y[I, face_j][ok] / self.hy)
+        return sp.csr_matrix(
+            (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+            shape=(nx * ny, self.n_unknowns),
+        )
+
+    @cached_property
+    def nodes(self) -> tuple[int, int]:
+        """Node array shape ``(nnx, nny)``."""
+        return self.nfx, self.nfy
+
+    def node_cells(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """For every node: the 4 surrounding cells as flat indices (−1 outside the box),
+        shape ``(nnx, nny, 4)``, in the order (low x, low y), (high x, low y), (low x, high y),
+        (high x, high y); and the count of existing ones ``(nnx, nny)``; and whether the node
+        is interior (all four cells exist, so its shear is defined)."""
+        nnx, nny = self.nodes
+        k = np.arange(nnx)
+        ll = np.arange(nny)
+        xl = (k - 1) % self.nx if self.periodic[0] else k - 1
+        xh = k % self.nx if self.periodic[0] else k
+        yl = (ll - 1) % self.ny if self.periodic[1] else ll - 1
+        yh = ll % self.ny if self.periodic[1] else ll
+        out = np.empty((nnx, nny, 4), dtype=np.int64)
+        for c, (cx, cy) in enumerate(((xl, yl), (xh, yl), (xl, yh), (xh, yh))):
+            CX, CY = np.meshgrid(cx, cy, indexing="ij")
+            ok = (CX >= 0) & (CX < self.nx) & (CY >= 0) & (CY < self.ny)
+            out[..., c] = np.where(ok, CX * self.ny + CY, -1)
+        count = (out >= 0).sum(axis=2)
+        return out, count, count == 4
+
+    def strain_operator(self) -> sp.csr_matrix:
+        r"""``(nnx·nny·9 × n_unknowns)``: the node groups of the discrete strain-rate norm.
+
+        At node ``(k, l)`` the group is
+
+            ( √2 D_xy ,  D_xx(c)/√n ,  D_yy(c)/√n  for the n ≤ 4 cells c around the node ),
+
+        with ``D_xy = ½(∂_y u + ∂_x w)`` (compact differences at the node; interior nodes only:
+        at a wall node the shear is the wall's, see :meth:`wall_slip`), ``D_xx = ∂_x u``,
+        ``D_yy = ∂_y w`` (compact, at cell centres).  Its squared norm is
+        ``2 D_xy² + mean_c(D_xx² + D_yy²) ≈ |D|²`` (Frobenius), so the weighted sum of group
+        norms, with node weights ``n/4 · hx hy``, approximates ``∫ |D| dA``.  The node shear
+        uses only the two faces on each side of the node: a unidirectional shear
+        ``v = (0, v_y(x))`` gives exactly the channel's face differences (THEORY.md §3).
+        """
+        nnx, nny = self.nodes
+        cells, count, interior = self.node_cells()
+        rows, cols, vals = [], [], []
+
+        def add(r, c, v):
+            ok = c >= 0
+            rows.append(r[ok])
+            cols.append(c[ok])
+            vals.append(np.broadcast_to(v, r.shape)[ok])
+
+        K, L = np.meshgrid(np.arange(nnx), np.arange(nny), indexing="ij")
+        base = (K * nny + L) * NODE_COMPONENTS
+        # √2 D_xy = (∂_y u + ∂_x w)/√2 at interior nodes
+        s = 1.0 / np.sqrt(2.0)
+        yl = (L - 1) % self.ny if self.periodic[1] else L - 1
+        xl = (K - 1) % self.nx if self.periodic[0] else K - 1
+        inner = interior
+        r0 = base[inner]
+        Ki, Li, yli, xli = K[inner], L[inner], yl[inner], xl[inner]
+        Lh = Li % self.ny if self.periodic[1] else Li
+        Kh = Ki % self.nx if self.periodic[0] else Ki
+        add(r0, self._u_index[Ki, Lh], s / self.hy)
+        add(r0, self._u_index[Ki, yli], -s / self.hy)
+        add(r0, self._w_index[Kh, Li], s / self.hx)
+        add(r0, self._w_index[xli, Li], -s / self.hx)
+        # the diagonal parts of the cells around the node
+        inv = np.where(count > 0, 1.0 / np.sqrt(np.maximum(count, 1)), 0.0)
+        for c in range(4):
+            flat = cells[..., c]
+            ok = flat >= 0
+            ci, cj = np.divmod(np.where(ok, flat, 0), self.ny)
+            r_xx = base + 1 + c
+            r_yy = base + 5 + c
+            coef = np.where(ok, inv, 0.0)
+            add(np.where(ok, r_xx, 0), np.where(ok, self._u_index[self.right_face(ci), cj], -1),
+                coef / self.hx)  # fmt: skip
+            add(np.where(ok, r_xx, 0), np.where(ok, self._u_index[ci, cj], -1), -coef / self.hx)
+            add(np.where(ok, r_yy, 0), np.where(ok, self._w_index[ci, self.top_face(cj)], -1),
+                coef / self.hy)  # fmt: skip
+            add(np.where(ok, r_yy, 0), np.where(ok, self._w_index[ci, cj], -1), -coef / self.hy)
+        return sp.csr_matrix(
+            (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+            shape=(nnx * nny * NODE_COMPONENTS, self.n_unknowns),
+        )
+
+    def vorticity_operator(self) -> sp.csr_matrix:
+        r"""``(nnx·nny × n_unknowns)``: ``√2 W_xy = (∂_y u − ∂_x w)/√2`` at interior nodes (0
+        elsewhere), so that ``|G|² = |D|² + (√2 W_xy)²`` at a node (THEORY.md §6)."""
+        nnx, nny = self.nodes
+        _, _, interior = self.node_cells()
+        K, L = np.meshgrid(np.arange(nnx), np.arange(nny), indexing="ij")
+        s = 1.0 / np.sqrt(2.0)
+        yl = (L - 1) % self.ny if self.periodic[1] else L - 1
+        xl = (K - 1) % self.nx if self.periodic[0] else K - 1
+        r = (K * nny + L)[interior]
+        Ki, Li, yli, xli = K[interior], L[interior], yl[interior], xl[interior]
+        Lh = Li % self.ny if self.periodic[1] else Li
+        Kh = Ki % self.nx if self.periodic[0] else Ki
+        parts = [
+            (self._u_index[Ki, Lh], s / self.hy),
+            (self._u_index[Ki, yli], -s / self.hy),
+            (self._w_index[Kh, Li], -s / self.hx),
+            (self._w_index[xli, Li], s / self.hx),
+        ]
+        rows, cols, vals = [], [], []
+        for c, v in parts:
+            ok = c >= 0
+            rows.append(r[ok])
+            cols.append(c[ok])
+            vals.append(np.full(int(ok.sum()), v))
+        return sp.csr_matrix(
+            (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+            shape=(nnx * nny, self.n_unknowns),
+        )
+
+    def wall_slip(self, side: str) -> tuple[sp.csr_matrix, np.ndarray]:
+        """``(nwall × n_unknowns)`` selecting the tangential velocity next to a wall, and the
+        cells ``(i, j)`` flat index of each selected face's two neighbours along the wall
+        (for the wall's normal stress), shape ``(nwall, 2)``.
+
+        Left/right walls (x = x0 / x1): the y-faces of the first/last cell column, each
+        covering a wall length hy.  Bottom/top walls: the x-faces of the first/last row.
+        """
+        if side in ("left", "right"):
+            i = 0 if side == "left" else self.nx - 1
+            ll = np.nonzero(self.free_w[i])[0]
+            idx = self._w_index[i, ll]
+            lo, hi = self.face_cells_y()
+            cells = np.stack(
+                [i * self.ny + np.clip(lo[ll], 0, self.ny - 1),
+                 i * self.ny + np.clip(hi[ll], 0, self.ny - 1)], axis=1)  # fmt: skip
+        else:
+            j = 0 if side == "bottom" else self.ny - 1
+            k = np.nonzero(self.free_u[:, j])[0]
+            idx = self._u_index[k, j]
+            lo, hi = self.face_cells_x()
+            cells = np.stack(
+                [np.clip(lo[k], 0, self.nx - 1) * self.ny + j,
+                 np.clip(hi[k], 0, self.nx - 1) * self.ny + j], axis=1)  # fmt: skip
+        n = idx.size
+        mat = sp.csr_matrix((np.ones(n), (np.arange(n), idx)), shape=(n, self.n_unknowns))
+        return mat, cells
+
+
+class SparseOperator(LinearOperator):
+    """A scipy sparse matrix as a :class:`~davinci_fluids.prox.operators.LinearOperator`.
+
+    ``norm_bound`` is ``sqrt(‖A‖₁ ‖A‖_∞)`` (Schur's bound of the spectral norm: cheap, and an
+    upper bound, which is all the dual step size needs)."""
+
+    def __init__(self, matrix, domain_shape=None, range_shape=None):
+        self.matrix = sp.csr_matrix(matrix)
+        self.matrix_t = self.matrix.T.tocsr()
+        self.abs_matrix = abs(self.matrix)
+        m, n = self.matrix.shape
+        self.domain_shape = (n,) if domain_shape is None else tuple(domain_shape)
+        self.range_shape = (m,) if range_shape is None else tuple(range_shape)
+        a = self.abs_matrix
+        n1 = float(a.sum(axis=0).max()) if a.nnz else 0.0
+        ninf = float(a.sum(axis=1).max()) if a.nnz else 0.0
+        self._norm = float(np.sqrt(n1 * ninf)) * (1.0 + 1e-12)
+
+    def apply(self, u):
+        return (self.matrix @ np.ravel(u)).reshape(self.range_shape)
+
+    def adjoint(self, q):
+        return (self.matrix_t @ np.ravel(q)).reshape(self.domain_shape)
+
+    def norm_bound(self):
+        return self._norm
+
+    def apply_abs(self, u):
+        return (self.abs_matrix @ np.abs(np.ravel(u))).reshape(self.range_shape)
+
+
+__all__ = ["NODE_COMPONENTS", "MacLayout", "SparseOperator"]

@@ -1,0 +1,442 @@
+r"""The plane stepper: the full compressible da Vinci fluid on a rectangle (docs/plane.md).
+
+One loop step of size Δt (the ``[run] dt``, the largest step) is cut into substeps, each
+
+1. **implicit** (:func:`~davinci_fluids.solvers.plane.implicit.implicit_step`): pressure,
+   gravity, friction and walls together, with (Continuity) inside: the new face velocities
+   and ``ρ^{n+1} = ρ^n − Δt div(ρ̂ v^{n+1})``, certified by a duality gap;
+2. **transport** (:func:`~davinci_fluids.solvers.plane.transport.advect_momentum`): the
+   momentum carried by the same mass fluxes.
+
+The substep is bounded by the advective CFL only, ``Δt (|u|/hx + |w|/hy) ≤ cfl``; the sound
+speed never enters, since the pressure is implicit in the new density.  A substep whose
+solve is not certified, whose new density leaves ``[0, ρ_c)`` or whose new velocity breaks
+the CFL by more than a factor 2 is retried with half the size (at most ``max_retries``
+times, then the run stops with :class:`~davinci_fluids.errors.SimulationError` and the last
+good snapshot).
+
+Physics lives in :mod:`davinci_fluids.model.plane` and :mod:`davinci_fluids.model.pressure`,
+the discretisation in :mod:`~davinci_fluids.solvers.plane.mac`, ``implicit`` and
+``transport``; this module is the time loop of one step.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from davinci_fluids.analysis.budgets import BudgetIncrement
+from davinci_fluids.errors import ConfigError, SimulationError
+from davinci_fluids.fields import FieldSpec, State
+from davinci_fluids.grids import CartesianGrid
+from davinci_fluids.model.plane import PLANE_SIDES, PlaneForcing, PlaneMaterial, PlaneWalls
+from davinci_fluids.model.profiles import as_profile
+from davinci_fluids.solvers.base import Certificate, Term
+from davinci_fluids.solvers.plane.implicit import WallSpec, implicit_step
+from davinci_fluids.solvers.plane.mac import NODE_COMPONENTS, MacLayout
+from davinci_fluids.solvers.plane.transport import advect_momentum, advective_rate
+
+#: budget totals a step reports (each a Term with location "total")
+BUDGET_TERMS = {
+    "friction_dissipation": ("J m-1", "Coulomb friction dissipation of the step (volume and walls)"),
+    "numerical_dissipation": ("J m-1", "numerical dissipation of the step (implicit Euler and transport)"),
+    "work_walls": ("J m-1", "work of the moving walls in the step"),
+    "work_body_force": ("J m-1", "work of the body force in the step"),
+    "impulse_pressure_x": ("kg s-1", "x impulse of the pressure force in the step"),
+    "impulse_pressure_y": ("kg s-1", "y impulse of the pressure force in the step"),
+    "impulse_gravity_x": ("kg s-1", "x impulse of gravity in the step"),
+    "impulse_gravity_y": ("kg s-1", "y impulse of gravity in the step"),
+    "impulse_body_force_x": ("kg s-1", "x impulse of the body force in the step"),
+    "impulse_body_force_y": ("kg s-1", "y impulse of the body force in the step"),
+    "impulse_friction_x": ("kg s-1", "x impulse of volume friction in the step (nonzero only at walls)"),
+    "impulse_friction_y": ("kg s-1", "y impulse of volume friction in the step (nonzero only at walls)"),
+    "impulse_walls_x": ("kg s-1", "x impulse of wall friction and of transport into the walls"),
+    "impulse_walls_y": ("kg s-1", "y impulse of wall friction and of transport into the walls"),
+}  # fmt: skip
+
+
+@dataclass
+class PlaneReport:
+    """What one loop step of the plane returns (see :class:`~davinci_fluids.solvers.base.StepReport`)."""
+
+    velocity: State
+    terms: dict[str, Term] = field(default_factory=dict)
+    certificate: Certificate | None = None
+
+
+def plane_grid(x: tuple[float, float], y: tuple[float, float], cells: tuple[int, int],
+               walls: PlaneWalls) -> CartesianGrid:  # fmt: skip
+    """The cell grid of a rectangle, axes ("x", "y") (arrays indexed [i, j] = (x_i, y_j))."""
+    return CartesianGrid(("x", "y"), (x[0], y[0]), (x[1], y[1]), tuple(cells),
+                         periodic=walls.periodic)  # fmt: skip
+
+
+class PlaneSolver:
+    """The plane stepper (module docstring).
+
+    Parameters
+    ----------
+    material, forcing, walls
+        :class:`~davinci_fluids.model.plane.PlaneMaterial`, ``PlaneForcing``, ``PlaneWalls``.
+    grid
+        The cell grid (:func:`plane_grid`).
+    cfl
+        Advective Courant number of the substeps, in (0, 0.5] (0.5 keeps the MUSCL mass
+        flux positive).
+    tolerance
+        Certified relative duality gap of every implicit solve (and the outer residual of
+        the ``paper`` closure, times 10).
+    max_iter
+        Dual iterations per solve.
+    order
+        1 or 2: reconstruction order of the mass flux's face density.
+    max_retries
+        Halvings of a substep before the run stops.
+    """
+
+    name = "plane"
+    certified = True
+    own_budgets = True
+    diagnostics = ("plane",)
+    fields = (
+        FieldSpec("density", "kg m-3", "mass density"),
+        FieldSpec("velocity_x", "m s-1", "x velocity (cell average of the face values)"),
+        FieldSpec("velocity_y", "m s-1", "y velocity (cell average of the face values)"),
+    )
+
+    def __init__(self, material: PlaneMaterial, forcing: PlaneForcing, walls: PlaneWalls,
+                 grid: CartesianGrid, *, cfl: float = 0.4, tolerance: float = 1e-6,
+                 max_iter: int = 20_000, order: int = 2, max_retries: int = 12) -> None:  # fmt: skip
+        if not (0 < cfl <= 0.5):
+            raise ConfigError("run.cfl", f"must be in (0, 0.5], got {cfl}")
+        if not (np.isfinite(tolerance) and 1e-14 <= tolerance < 1):
+            raise ConfigError("run.tolerance", f"must be in [1e-14, 1), got {tolerance}")
+        if order not in (1, 2):
+            raise ConfigError("run.order", f"must be 1 or 2, got {order}")
+        self.material, self.forcing, self.walls, self.grid = material, forcing, walls, grid
+        self.cfl, self.tolerance, self.max_iter = float(cfl), float(tolerance), int(max_iter)
+        self.order, self.max_retries = int(order), int(max_retries)
+        nx, ny = grid.shape
+        self.layout = MacLayout(nx, ny, grid.spacing[0], grid.spacing[1], tuple(grid.periodic))
+        xc, yc = grid.centers(0), grid.centers(1)
+        self.X, self.Y = np.meshgrid(xc, yc, indexing="ij")
+        self.potential = forcing.potential(self.X, self.Y)
+        lay = self.layout
+        xf = grid.lower[0] + np.arange(lay.nfx) * lay.hx
+        yf = grid.lower[1] + np.arange(lay.nfy) * lay.hy
+        self.face_x = np.meshgrid(xf, yc, indexing="ij")  # positions of the u faces
+        self.face_y = np.meshgrid(xc, yf, indexing="ij")  # positions of the w faces
+        self.rho0 = material.density_at(self.X, self.Y)
+        self.mass = self.rho0 * lay.area
+        self.eos = material.pressure
+        self._dual: np.ndarray | None = None
+        self._closure: np.ndarray | None = None
+        self._B = lay.strain_operator()
+        self._V = lay.vorticity_operator() if material.closure == "paper" else None
+        for side in PLANE_SIDES:  # every wall velocity must evaluate
+            walls[side].velocity_at(0.0)
+
+    # --- state --------------------------------------------------------------------------
+    def _state(self, rho, u, w) -> State:
+        vx, vy = self.layout.cell_velocity(u, w)
+        return State({"density": rho, "velocity_x": vx, "velocity_y": vy,
+                      "face_velocity_x": u, "face_velocity_y": w})  # fmt: skip
+
+    def initial_velocity(self, spec: Any) -> State:
+        """The state at t = 0: ρ from the material, v from ``spec`` = (v_x, v_y), each a
+        number or an expression in x, y, evaluated on its faces (0 on wall faces: no normal
+        flow)."""
+        if isinstance(spec, State):
+            return spec
+        if not isinstance(spec, list | tuple) or len(spec) != 2:
+            raise ConfigError("initial.velocity",
+                              f'must be a 2-vector ["vx", "vy"] of expressions in x, y, got {spec!r}')  # fmt: skip
+        px = as_profile(spec[0], ("x", "y"), "initial.velocity[0]")
+        py = as_profile(spec[1], ("x", "y"), "initial.velocity[1]")
+        u = np.broadcast_to(np.asarray(px(x=self.face_x[0], y=self.face_x[1]), dtype=float),
+                            self.face_x[0].shape).copy()  # fmt: skip
+        w = np.broadcast_to(np.asarray(py(x=self.face_y[0], y=self.face_y[1]), dtype=float),
+                            self.face_y[0].shape).copy()  # fmt: skip
+        for key, arr in (("initial.velocity[0]", u), ("initial.velocity[1]", w)):
+            if not np.all(np.isfinite(arr)):
+                raise ConfigError(key, "must be finite everywhere in the domain")
+        u[~self.layout.free_u] = 0.0
+        w[~self.layout.free_w] = 0.0
+        return self._state(self.rho0.copy(), u, w)
+
+    # --- energies -------------------------------------------------------------------------
+    def face_masses(self, rho: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Dual-cell masses of the x- and y-faces [kg m⁻¹]."""
+        fx, fy = self.layout.face_average(rho)
+        floor = self.density_floor
+        A = self.layout.area
+        return np.maximum(fx, floor) * A, np.maximum(fy, floor) * A
+
+    @property
+    def density_floor(self) -> float:
+        """Smallest face density of the inertia [kg m⁻³]: 1e-9 ρ_c (vacuum faces keep a tiny
+        mass so that the implicit step stays strongly convex)."""
+        return 1e-9 * self.material.max_density
+
+    def energies(self, state: State) -> dict[str, float]:
+        """Kinetic, stored (∫ρe) and potential (∫ρφ) energy [J m⁻¹], mass [kg m⁻¹] and
+        momentum [kg s⁻¹] of a state (face velocities, dual-cell masses)."""
+        rho, u, w = state["density"], state["face_velocity_x"], state["face_velocity_y"]
+        mx, my = self.face_masses(rho)
+        A = self.layout.area
+        return {
+            "mass": float(np.sum(rho) * A),
+            "momentum_x": float(np.sum(mx * u)),
+            "momentum_y": float(np.sum(my * w)),
+            "kinetic_energy": 0.5 * float(np.sum(mx * u * u) + np.sum(my * w * w)),
+            "stored_energy": float(np.sum(self.eos.energy_density(rho)) * A),
+            "potential_energy": float(np.sum(rho * self.potential) * A),
+        }
+
+    # --- the step ------------------------------------------------------------------------------
+    def _wall_specs(self, t: float) -> dict[str, WallSpec]:
+        out = {}
+        for side in PLANE_SIDES:
+            wall = self.walls[side]
+            out[side] = WallSpec(wall.type, wall.friction, wall.velocity_at(t))
+        return out
+
+    def _body_impulse(self, rho, t: float, h: float):
+        if self.forcing.body_force is None:
+            return None, None
+        fx = self.forcing.body_force_at(*self.face_x, t)[0]
+        fy = self.forcing.body_force_at(*self.face_y, t)[1]
+        mx, my = self.face_masses(rho)
+        A = self.layout.area
+        lay = self.layout
+        fx = np.where(lay.free_u, fx, 0.0)
+        fy = np.where(lay.free_w, fy, 0.0)
+        return (h * fx * A / mx, h * fy * A / my), (h * fx * A, h * fy * A)
+
+    def _substep(self, rho, u, w, t: float, h: float):
+        mat = self.material
+        kick, impulse = self._body_impulse(rho, t + h, h)
+        return implicit_step(
+            self.layout, self.eos, rho, u, w, h, friction=mat.friction, closure=mat.closure,
+            background_stress=mat.background_stress, walls=self._wall_specs(t + h),
+            gravity=self.forcing.gravity, potential=self.potential, body_impulse=kick,
+            tol=self.tolerance, max_iter=self.max_iter, dual0=self._dual,
+            closure0=self._closure, density_floor=self.density_floor, order=self.order,
+        ), impulse  # fmt: skip
+
+    def _acceptable(self, res, h: float) -> str | None:
+        if not res.converged:
+            return f"the implicit solve was not certified ({res.message})"
+        rho = res.density
+        if not np.all(np.isfinite(rho)) or rho.min() < 0:
+            return f"the density became negative (min {np.nanmin(rho):.3g})"
+        if rho.max() >= self.material.max_density:
+            return f"the density reached max_density ({rho.max():.6g})"
+        if advective_rate(self.layout, res.u, res.w) * h > 2.0 * self.cfl:
+            return "the new velocity breaks the advective CFL"
+        return None
+
+    def step(self, state: State, t: float, dt: float) -> PlaneReport:
+        """Advance from t to t + dt in CFL-bounded substeps (module docstring)."""
+        rho = state["density"]
+        u, w = state["face_velocity_x"], state["face_velocity_y"]
+        totals = dict.fromkeys(BUDGET_TERMS, 0.0)
+        gaps, gap_abs, iters, residuals = [], 0.0, 0, []
+        faces_x = np.zeros((3, self.layout.nfx, self.layout.ny))
+        faces_y = np.zeros((3, self.layout.nx, self.layout.nfy))
+        done, substeps, smallest, failures = 0.0, 0, np.inf, 0
+        last = None
+        while done < dt:
+            remaining = dt - done
+            rate = advective_rate(self.layout, u, w)
+            h = remaining if rate * remaining <= self.cfl else self.cfl / rate
+            if h >= remaining * (1 - 1e-12):
+                h = remaining
+            why = None
+            for _attempt in range(self.max_retries + 1):
+                res, impulse = self._substep(rho, u, w, t + done, h)
+                why = self._acceptable(res, h)
+                if why is None:
+                    break
+                h *= 0.5
+            else:
+                raise SimulationError(
+                    f"the substep from t = {t + done:.6g} failed {self.max_retries + 1} times down "
+                    f"to dt = {h * 2:.3g}: {why}"
+                )
+            before = self.energies(self._state(rho, u, w))
+            mid = self.energies(self._state(rho, res.u, res.w))
+            mid_density = self.energies(self._state(res.density, res.u, res.w))
+            un, wn, wall_transport = advect_momentum(
+                self.layout, res.u, res.w, rho, res.density, *res.face_flux_density, h,
+                self.density_floor,
+            )  # fmt: skip
+            after = self.energies(self._state(res.density, un, wn))
+            # energy identity of the substep (docs/plane.md, "Budgets")
+            body_work = 0.0
+            if impulse is not None:
+                body_work = float(np.sum(impulse[0] * res.u) + np.sum(impulse[1] * res.w))
+                totals["impulse_body_force_x"] += float(impulse[0].sum())
+                totals["impulse_body_force_y"] += float(impulse[1].sum())
+            e0 = before["kinetic_energy"] + before["stored_energy"] + before["potential_energy"]
+            e1 = (
+                mid["kinetic_energy"]
+                + mid_density["stored_energy"]
+                + mid_density["potential_energy"]
+            )
+            e2 = after["kinetic_energy"] + after["stored_energy"] + after["potential_energy"]
+            implicit_loss = e0 - e1 + body_work + res.wall_work - res.friction_dissipation
+            totals["friction_dissipation"] += res.friction_dissipation
+            totals["work_walls"] += res.wall_work
+            totals["work_body_force"] += body_work
+            totals["numerical_dissipation"] += implicit_loss + (e1 - e2)
+            for name, value in (("pressure", res.impulse_pressure), ("gravity", res.impulse_gravity),
+                                ("friction", res.impulse_friction)):  # fmt: skip
+                totals[f"impulse_{name}_x"] += float(value[0])
+                totals[f"impulse_{name}_y"] += float(value[1])
+            totals["impulse_walls_x"] += float(res.impulse_walls[0]) - float(wall_transport[0])
+            totals["impulse_walls_y"] += float(res.impulse_walls[1]) - float(wall_transport[1])
+            self._accumulate_faces(faces_x, faces_y, res, impulse)
+            gaps.append(res.gap)
+            gap_abs += res.gap_abs
+            iters += res.iterations
+            if np.isfinite(res.residual):
+                residuals.append(res.residual)
+                failures += int(res.residual > max(100 * self.tolerance, 1e-10))
+            self._dual = res.dual
+            self._closure = res.closure_coefficient
+            rho, u, w = res.density, un, wn
+            done += h
+            substeps += 1
+            smallest = min(smallest, h)
+            last = res
+        new = self._state(rho, u, w)
+        terms: dict[str, Term] = {
+            name: Term(totals[name], "total", units, long_name)
+            for name, (units, long_name) in BUDGET_TERMS.items()
+        }
+        terms["substeps"] = Term(float(substeps), "total", "1", "substeps of the step")
+        terms["smallest_substep"] = Term(float(smallest), "total", "s", "smallest substep")
+        terms["outer_failures"] = Term(float(failures), "total", "1",
+                                       "substeps whose paper-closure iteration did not converge")  # fmt: skip
+        terms["rigid_links_x"], terms["rigid_links_y"] = (
+            Term(a, "faces", "1", "cell links that move rigidly") for a in self.rigid_links(last)
+        )
+        terms["impulse_faces_x"] = Term(faces_x, "faces", "kg s-1 s",
+                                        "impulses on the x-faces in the step: pressure, friction, gravity+body")  # fmt: skip
+        terms["impulse_faces_y"] = Term(faces_y, "faces", "kg s-1 s",
+                                        "impulses on the y-faces in the step: pressure, friction, gravity+body")  # fmt: skip
+        residual = max(residuals) if residuals else float("nan")
+        cert = Certificate(gap=max(gaps), gap_abs=gap_abs, iterations=iters, polished=False,
+                           residual=residual)  # fmt: skip
+        return PlaneReport(new, terms, cert)
+
+    def _accumulate_faces(self, faces_x, faces_y, res, impulse) -> None:
+        """Face impulses of the substep: pressure, friction, gravity + body force."""
+        lay = self.layout
+        # pressure and gravity per face from the step's force split (see implicit_step)
+        px, py = res.pressure_face_impulse
+        gx, gy = res.gravity_face_impulse
+        fx, fy = res.friction_face_force
+        faces_x[0] += px
+        faces_y[0] += py
+        faces_x[1] += fx
+        faces_y[1] += fy
+        faces_x[2] += gx
+        faces_y[2] += gy
+        if impulse is not None:
+            faces_x[2] += np.where(lay.free_u, impulse[0], 0.0)
+            faces_y[2] += np.where(lay.free_w, impulse[1], 0.0)
+
+    # --- rigidity ---------------------------------------------------------------------------
+    def strain_tolerance(self, res) -> float:
+        """Strain rate [s⁻¹] below which a link counts as rigid: the certified velocity error
+        ε = √(2 gap_abs / m_min) over the cell size, and a round-off floor."""
+        lay = self.layout
+        mx, my = self.face_masses(res.density)
+        m_min = float(min(mx.min(), my.min()))
+        eps = np.sqrt(2.0 * max(res.gap_abs, 0.0) / m_min)
+        vmax = float(max(np.abs(res.u).max(), np.abs(res.w).max(), 1e-300))
+        return 4.0 * eps / min(lay.hx, lay.hy) + 1e3 * np.finfo(float).eps * vmax / min(
+            lay.hx, lay.hy
+        )
+
+    def rigid_links(self, res) -> tuple[np.ndarray, np.ndarray]:
+        """Per pair of neighbouring cells (x links (nx, ny): cell i to i+1; y links), 1 where
+        the two cells move as one rigid body within the certified precision: both cells'
+        D_xx, D_yy and the shear at the two nodes of their common face vanish (for the
+        ``paper`` closure also the vorticity, since its plugs are ∇v = 0)."""
+        lay = self.layout
+        tol = self.strain_tolerance(res)
+        v = lay.join(res.u, res.w)
+        groups = (self._B @ v).reshape(*lay.nodes, NODE_COMPONENTS)
+        shear = np.abs(groups[..., 0])
+        if self._V is not None:
+            shear = np.hypot(shear, (self._V @ v).reshape(lay.nodes))
+        i = np.arange(lay.nx)
+        j = np.arange(lay.ny)
+        dxx = (res.u[lay.right_face(i)] - res.u[i]) / lay.hx
+        dyy = (res.w[:, lay.top_face(j)] - res.w[:, j]) / lay.hy
+        cell_ok = (np.abs(dxx) <= tol) & (np.abs(dyy) <= tol)
+        nnx, nny = lay.nodes
+        # x link (i, j) -> (i+1, j): their face is x-face i+1, nodes (i+1, j) and (i+1, j+1)
+        kx = lay.right_face(i)
+        jy = lay.top_face(j)
+        link_x = cell_ok & np.roll(cell_ok, -1, axis=0)
+        link_x &= (shear[kx[:, None], j[None, :]] <= tol) & (
+            shear[kx[:, None], jy[None, :]] <= tol
+        )
+        if not lay.periodic[0]:
+            link_x[-1] = False
+        link_y = cell_ok & np.roll(cell_ok, -1, axis=1)
+        link_y &= (shear[i[:, None], jy[None, :]] <= tol) & (
+            shear[kx[:, None], jy[None, :]] <= tol
+        )
+        if not lay.periodic[1]:
+            link_y[:, -1] = False
+        return link_x.astype(float), link_y.astype(float)
+
+    # --- protocol -----------------------------------------------------------------------
+    def blank_terms(self) -> dict[str, np.ndarray]:
+        lay = self.layout
+        nan = np.nan
+        return {
+            "rigid_links_x": np.full((lay.nx, lay.ny), nan),
+            "rigid_links_y": np.full((lay.nx, lay.ny), nan),
+            "impulse_faces_x": np.full((3, lay.nfx, lay.ny), nan),
+            "impulse_faces_y": np.full((3, lay.nx, lay.nfy), nan),
+        }
+
+    def budget_increment(self, before, report, t_new) -> BudgetIncrement:
+        del before, report, t_new  # the plane's budgets are its own tracker's (plane_trackers)
+        return BudgetIncrement()
+
+    def get_state(self) -> dict[str, Any]:
+        return {"dual": self._dual, "closure": self._closure}
+
+    def set_state(self, state: Any) -> None:
+        state = state or {}
+        self._dual = state.get("dual")
+        self._closure = state.get("closure")
+
+    def settings(self) -> dict[str, Any]:
+        return {"closure": self.material.closure, "cfl": self.cfl, "tolerance": self.tolerance,
+                "max_iter": self.max_iter, "order": self.order,
+                "density_floor": self.density_floor}  # fmt: skip
+
+    def describe(self) -> dict[str, Any]:
+        """The config tables of this solver (provenance of a run from Python)."""
+        g = self.grid
+        return {
+            "geometry": {"kind": "plane", "x": [g.lower[0], g.upper[0]],
+                         "y": [g.lower[1], g.upper[1]], "cells": list(g.shape)},
+            "material": self.material.to_config(),
+            "forcing": self.forcing.to_config(),
+            "walls": self.walls.to_config(),
+            "run": {"cfl": self.cfl, "tolerance": self.tolerance},
+        }  # fmt: skip
+
+
+__all__ = ["BUDGET_TERMS", "PlaneReport", "PlaneSolver", "plane_grid"]

@@ -1,0 +1,231 @@
+"""The plane: exact properties of the discretisation and of the implicit step, reduction to
+the channel, invariances, budgets, compaction and plug forces (docs/plane.md)."""
+
+import numpy as np
+import pytest
+from plane_helpers import LOG_P1, plane_solver, run_plane, total_energy
+
+import davinci_fluids as dv
+from davinci_fluids.errors import ConfigError
+from davinci_fluids.model.boundary import Wall
+from davinci_fluids.model.plane import PlaneMaterial, PlaneWalls
+from davinci_fluids.model.pressure import make_equation_of_state
+from davinci_fluids.solvers.plane.mac import NODE_COMPONENTS, MacLayout
+
+pytestmark = pytest.mark.exact
+
+EOS = make_equation_of_state(**LOG_P1)
+#: a velocity maximum whose direction is fixed but which varies in x and y (compressive: it
+#: has a component along its gradient), so the flow is not unidirectional
+_F = "exp(-20*((x-0.5)**2+(y-0.5)**2))"
+BUMP = [f"0.5*{_F}", _F]
+
+
+# --- the discrete operators ---------------------------------------------------------------
+def test_rigid_motions_have_zero_discrete_strain():
+    """A rotation has zero shear at every interior node and zero D_xx, D_yy at every cell
+    away from the walls (a rotation is not periodic and has normal flow at walls, so it is
+    checked where it is admissible); a translation of a periodic box has exactly zero strain."""
+    lay = MacLayout(9, 7, 0.1, 0.13, (False, False))
+    B = lay.strain_operator()
+    yc = (np.arange(lay.ny) + 0.5) * lay.hy
+    xc = (np.arange(lay.nx) + 0.5) * lay.hx
+    u = np.repeat((-0.7 * (yc - 0.4))[None, :], lay.nfx, axis=0)
+    w = np.repeat((0.7 * (xc - 0.5))[:, None], lay.nfy, axis=1)
+    groups = (B @ lay.join(u, w)).reshape(*lay.nodes, NODE_COMPONENTS)
+    _, _, interior = lay.node_cells()
+    assert np.abs(groups[interior][:, 0]).max() < 1e-14
+    inner = np.zeros(lay.nodes, dtype=bool)
+    inner[2:-2, 2:-2] = True  # nodes whose four cells have no wall face
+    assert np.abs(groups[inner]).max() < 1e-14
+    per = MacLayout(9, 7, 0.1, 0.13, (True, True))
+    v = per.join(np.full((per.nfx, per.ny), 1.3), np.full((per.nx, per.nfy), -0.4))
+    assert np.abs(per.strain_operator() @ v).max() == 0.0
+
+
+def test_simple_shear_carries_the_coulomb_traction():
+    """v = (0, s x): √2|D| = |s| at interior nodes, so the node weight √2γp·(n/4)hx hy times
+    |group| is γp|s| per node area: the traction γp of THEORY.md §2.2."""
+    lay = MacLayout(8, 5, 0.125, 0.2, (False, True))
+    xc = (np.arange(lay.nx) + 0.5) * lay.hx
+    w = np.repeat((2.5 * xc)[:, None], lay.nfy, axis=1)
+    u = np.zeros((lay.nfx, lay.ny))
+    groups = (lay.strain_operator() @ lay.join(u, w)).reshape(*lay.nodes, NODE_COMPONENTS)
+    _, _, interior = lay.node_cells()
+    norms = np.linalg.norm(groups, axis=2)[interior]
+    np.testing.assert_allclose(np.sqrt(2.0) * norms, 2.5, rtol=1e-14)
+
+
+def test_mass_flux_divergence_is_conservative():
+    rng = np.random.default_rng(3)
+    for periodic in [(True, True), (False, True), (False, False)]:
+        lay = MacLayout(6, 5, 0.2, 0.3, periodic)
+        D = lay.divergence_matrix(rng.random((lay.nfx, lay.ny)), rng.random((lay.nx, lay.nfy)))
+        v = rng.normal(size=lay.n_unknowns)
+        assert abs(np.sum(D @ v)) < 1e-13 * np.abs(D @ v).sum()
+
+
+# --- invariances --------------------------------------------------------------------------
+@pytest.mark.parametrize("closure", ["strain_rate", "paper"])
+def test_uniform_translation_keeps_every_field(closure):
+    solver = plane_solver((8, 8), closure=closure, density=1.3)
+    ds = run_plane(solver, ["0.7", "-0.2"], t_end=0.05, dt=0.01)
+    for name, value in (("density", 1.3), ("velocity_x", 0.7), ("velocity_y", -0.2)):
+        np.testing.assert_allclose(ds[name].values, value, rtol=0, atol=1e-12)
+    assert float(ds.friction_dissipation[-1]) < 1e-12
+
+
+def _last(solver, state, dt=2e-3):
+    """One implicit step (no transport) from ``state``."""
+    res, _ = solver._substep(state["density"], state["face_velocity_x"],
+                             state["face_velocity_y"], 0.0, dt)  # fmt: skip
+    return res
+
+
+def _vortex_core(closure):
+    """A vortex whose core r < 0.15 rotates rigidly (ω = 2), decaying outside."""
+    solver = plane_solver((16, 16), closure=closure, friction=0.2, tolerance=1e-9)
+    r2 = "((x-0.5)**2 + (y-0.5)**2)"  # core radius 0.15: nine nodes inside 0.08 at 16²
+    # u = −ω(y−½) f(r), w = ω(x−½) f(r), f = 1 in the core and decaying outside
+    f = f"where({r2} < 0.0225, 1.0, exp(-({r2} - 0.0225)/0.01))"
+    state = solver.initial_velocity([f"-2*(y-0.5)*{f}", f"2*(x-0.5)*{f}"])
+    return solver, state
+
+
+@pytest.mark.parametrize("closure", ["strain_rate", "paper"])
+def test_a_rigidly_rotating_core_does_no_friction_work(closure):
+    """The implicit step (friction, pressure, walls) on a vortex whose core rotates rigidly:
+    the friction dissipation density in the core is zero to the solver's precision while the
+    outer shear dissipates (transport, which would need the centripetal pressure, is not part
+    of this check)."""
+    solver, state = _vortex_core(closure)
+    res = _last(solver, state)
+    lay = solver.layout
+    v = lay.join(res.u, res.w)
+    groups = np.linalg.norm((solver._B @ v).reshape(*lay.nodes, NODE_COMPONENTS), axis=2)
+    xn = np.arange(lay.nodes[0]) * lay.hx
+    yn = np.arange(lay.nodes[1]) * lay.hy
+    core = ((xn[:, None] - 0.5) ** 2 + (yn[None, :] - 0.5) ** 2) < 0.07**2
+    assert core.sum() >= 5
+    if closure == "strain_rate":  # its plugs are rigid motions: the core stays rigid
+        assert groups[core].max() <= solver.strain_tolerance(res)
+    coef = res.closure_coefficient if closure == "paper" else 1.0
+    assert res.friction_dissipation > 0
+    assert np.max(
+        np.broadcast_to(coef, lay.nodes)[core] * groups[core]
+    ) <= solver.strain_tolerance(res)
+
+
+# --- reduction to the channel ---------------------------------------------------------------
+def _reduction(closure, cells, t_end, dt, tol):
+    """v = (0, v_y(x)) at uniform density, periodic in y: the channel with σ_xx = P(1) = 1."""
+    solver = plane_solver((cells, 3), x=(-1.0, 1.0), y=(0.0, 3 * 2.0 / cells), walls="channel",
+                          closure=closure, tolerance=tol)  # fmt: skip
+    ds = run_plane(solver, ["0", "1 - 0.5*(x/0.5)**2"], t_end=t_end, dt=dt)
+    channel = dv.Channel(-1.0, 1.0, cells)
+    ref = dv.Simulation(dv.ChannelGridSolver(dv.DaVinciMaterial(1.0, 1.0, 0.5), dv.Forcing(0.0),
+                                             channel), "1 - 0.5*(x/0.5)**2", t_end=t_end, dt=dt,
+                        snapshots=3, progress=False).run()  # fmt: skip
+    return ds, ref
+
+
+@pytest.mark.parametrize("closure", ["strain_rate", "paper"])
+def test_unidirectional_flow_reproduces_the_channel(closure):
+    """Both closures coincide with the channel's on a unidirectional shear (THEORY.md §6), and
+    the discrete problems are the same: the plane equals the channel to solver precision."""
+    ds, ref = _reduction(closure, 64, 0.02, 2.5e-3, 1e-10)
+    plane = ds.velocity_y.values[:, :, 1]
+    np.testing.assert_allclose(plane, ref.velocity.values, rtol=0, atol=1e-6)
+    assert np.allclose(ds.velocity_x.values, 0.0, atol=1e-9)
+    np.testing.assert_allclose(ds.density.values, 1.0, rtol=0, atol=1e-12)
+
+
+# --- budgets --------------------------------------------------------------------------------
+def _maximum_flow(closure="strain_rate", cells=16, **kw):
+    solver = plane_solver((cells, cells), closure=closure, friction=0.3, **kw)
+    return run_plane(solver, BUMP,
+                     t_end=0.04, dt=0.01, snapshots=5)  # fmt: skip
+
+
+@pytest.mark.parametrize("closure", ["strain_rate", "paper"])
+def test_budgets_close_on_a_flow_that_is_not_unidirectional(closure):
+    ds = _maximum_flow(closure)
+    mass = ds.mass.values
+    assert np.abs(mass - mass[0]).max() <= 1e-14 * mass[0]  # mass to round-off
+    # momentum: its change is the sum of the reported impulses (periodic box: no walls)
+    for c in "xy":
+        imp = sum(ds[f"impulse_{n}_{c}"].values for n in ("pressure", "gravity", "friction",
+                                                          "walls", "body_force"))  # fmt: skip
+        change = ds[f"momentum_{c}"].values - ds[f"momentum_{c}"].values[0]
+        assert np.abs(change - imp).max() < 1e-9
+    # energy: E(t) + friction + numerical dissipation = E(0); both dissipations >= 0 (the
+    # numerical one within the certified gaps)
+    E = total_energy(ds)
+    fric = ds.friction_dissipation.values
+    num = ds.numerical_dissipation.values
+    np.testing.assert_allclose(E + fric + num, E[0], rtol=0, atol=1e-12 * abs(E[0]) + 1e-12)
+    assert np.all(np.diff(fric) >= 0)
+    assert np.all(np.diff(num) >= -1e-9) and num[-1] > 0
+    assert np.all(np.diff(E) < 0)
+
+
+def test_the_two_closures_differ_off_unidirectional_flows():
+    a = _maximum_flow("strain_rate")
+    b = _maximum_flow("paper")
+    diff = np.abs(a.velocity_y.values[-1] - b.velocity_y.values[-1]).max()
+    assert diff > 1e-4  # they are different laws where the flow is not a simple shear
+    assert int(b.step_outer_failures.values.sum()) >= 0
+
+
+# --- compaction ----------------------------------------------------------------------------
+def test_a_closed_box_settles_and_stays_at_rest():
+    """A closed free-slip box under gravity with a stiff power law (sound speed ≫ flow speed):
+    mass to round-off, ρ < ρ_c, energy never increasing, denser at the bottom, and at rest
+    for good once settled (no creep)."""
+    eos = make_equation_of_state("power", max_density=2.0, scale=20.0, exponent=2)
+    solver = plane_solver((8, 8), walls="box", eos=eos, friction=0.02, gravity=(0.0, -9.81),
+                          tolerance=1e-8)  # fmt: skip
+    ds = run_plane(solver, ["0", "0"], t_end=1.2, dt=0.04, snapshots=31)  # every step
+    mass = ds.mass.values
+    assert np.abs(mass - mass[0]).max() <= 1e-14 * mass[0]
+    assert float(ds.density.max()) < 2.0
+    E = total_energy(ds)
+    gaps = 1e-9 * np.abs(E).max()
+    assert np.all(np.diff(E) <= gaps)
+    rho = ds.density.values[-1]
+    assert rho[:, 0].mean() > rho[:, -1].mean()
+    ke = ds.kinetic_energy.values
+    assert ke.max() > 1e-4  # it did move
+    settled = ds.time.values >= 0.6
+    assert ke[settled].max() <= 1e-8 * ke.max()  # and stays at rest: no creep
+
+
+def test_plugs_accelerate_as_their_boundary_forces_say():
+    """(Accel) from the face forces against the finite difference of the plug's velocity, in
+    a flow that is not unidirectional."""
+    solver = plane_solver((20, 20), friction=0.4, tolerance=1e-9)
+    ds = run_plane(solver, BUMP,
+                   t_end=0.03, dt=0.005, snapshots=7)  # fmt: skip
+    t = ds.plug_time.values
+    ids = ds.plug_plug_id.values
+    big = ids[np.argmax(ds.plug_area.values)]
+    sel = ids == big
+    tt, vy, ay = t[sel], ds.plug_velocity_y.values[sel], ds.plug_acceleration_y.values[sel]
+    assert tt.size >= 3
+    measured = np.diff(vy) / np.diff(tt)
+    predicted = 0.5 * (ay[1:] + ay[:-1])
+    np.testing.assert_allclose(measured, predicted, rtol=0.05, atol=0.05 * np.abs(predicted).max())
+
+
+# --- bad input -------------------------------------------------------------------------------
+def test_bad_input_is_refused_with_the_key():
+    with pytest.raises(ConfigError, match="material.density"):
+        plane_solver((4, 4), density=2.5)
+    with pytest.raises(ConfigError, match="material.density"):
+        plane_solver((4, 4), density="-0.5 + x")
+    with pytest.raises(ConfigError, match="material.closure"):
+        PlaneMaterial(EOS, closure="coulomb")
+    with pytest.raises(ConfigError, match="walls"):
+        PlaneWalls({"left": Wall(type="periodic", side="left"), "right": Wall(side="right")})
+    with pytest.raises(ConfigError, match="forcing.gravity"):
+        plane_solver((4, 4), gravity=(0.0, 1.0, 2.0))
