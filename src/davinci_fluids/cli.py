@@ -273,11 +273,18 @@ def _print_summary(ds, out: Path, elapsed: float) -> None:
         f"davinci: {ds.attrs.get('method')} run to t = {float(ds.time[-1]):.6g} s in {elapsed:.1f} s -> {out}/"
     )
     if summary.get("steps"):  # a kind whose steps are certified reports them
+        gap, tol = summary["max_step_gap"], summary["tolerance"]
+        # a solver may certify a step on an absolute target (the plane: tolerance times the
+        # step's energy scale), where the relative gap can exceed the tolerance
+        bound = f"<= tolerance {tol:.0e}" if gap <= tol else (
+            f"(each within tolerance {tol:.0e} of its step's energy scale)")  # fmt: skip
         print(
-            f"  {summary['steps']} steps, every one certified: max relative gap "
-            f"{summary['max_step_gap']:.2e} <= tolerance {summary['tolerance']:.0e} "
-            f"({summary['mean_iterations']:.0f} iterations per step on average)"
+            f"  {summary['steps']} steps, every one certified: max relative gap {gap:.2e} "
+            f"{bound} ({summary['mean_iterations']:.0f} iterations per step on average)"
         )
+    if _number(summary.get("mass_drift")):  # a compressible run reports its budgets
+        print(f"  mass drift {summary['mass_drift']:.2e}, {len(summary['plugs'])} plugs "
+              "tracked (plugs.csv)")  # fmt: skip
     for p in summary["plugs"]:
         if not _number(p.get("fit_prefactor")) or not _number(p.get("fit_exponent")):
             continue  # no fit to show (written as null in summary.json)

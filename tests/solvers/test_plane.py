@@ -83,12 +83,20 @@ def _last(solver, state, dt=2e-3):
 
 
 def _vortex_core(closure):
-    """A vortex whose core r < 0.15 rotates rigidly (ω = 2), decaying outside."""
+    """A vortex whose core r < 0.25 rotates rigidly (ω = 2), decaying outside, built from a
+    streamfunction at the nodes so that its discrete divergence is exactly 0 (no compression,
+    so no pressure force: friction is the only force of the implicit step)."""
     solver = plane_solver((16, 16), closure=closure, friction=0.2, tolerance=1e-9)
-    r2 = "((x-0.5)**2 + (y-0.5)**2)"  # core radius 0.15: nine nodes inside 0.08 at 16²
-    # u = −ω(y−½) f(r), w = ω(x−½) f(r), f = 1 in the core and decaying outside
-    f = f"where({r2} < 0.0225, 1.0, exp(-({r2} - 0.0225)/0.01))"
-    state = solver.initial_velocity([f"-2*(y-0.5)*{f}", f"2*(x-0.5)*{f}"])
+    lay = solver.layout
+    xn = np.arange(lay.nodes[0] + 1) * lay.hx  # one more node: the periodic seam
+    yn = np.arange(lay.nodes[1] + 1) * lay.hy
+    q = (xn[:, None] - 0.5) ** 2 + (yn[None, :] - 0.5) ** 2
+    q0 = 0.25**2
+    psi = -1.0 * np.where(q < q0, q, q0 + (q - q0) * np.exp(-(q - q0) / 0.01))  # ω/2 = 1
+    u = (psi[:-1, 1:] - psi[:-1, :-1]) / lay.hy  # u = ∂ψ/∂y on the x-faces
+    w = -(psi[1:, :-1] - psi[:-1, :-1]) / lay.hx  # w = −∂ψ/∂x on the y-faces
+    rho = np.ones((lay.nx, lay.ny))
+    state = solver._state(rho, u, w)
     return solver, state
 
 
@@ -105,8 +113,8 @@ def test_a_rigidly_rotating_core_does_no_friction_work(closure):
     groups = np.linalg.norm((solver._B @ v).reshape(*lay.nodes, NODE_COMPONENTS), axis=2)
     xn = np.arange(lay.nodes[0]) * lay.hx
     yn = np.arange(lay.nodes[1]) * lay.hy
-    core = ((xn[:, None] - 0.5) ** 2 + (yn[None, :] - 0.5) ** 2) < 0.07**2
-    assert core.sum() >= 5
+    core = ((xn[:, None] - 0.5) ** 2 + (yn[None, :] - 0.5) ** 2) < 0.13**2
+    assert core.sum() >= 9
     if closure == "strain_rate":  # its plugs are rigid motions: the core stays rigid
         assert groups[core].max() <= solver.strain_tolerance(res)
     coef = res.closure_coefficient if closure == "paper" else 1.0

@@ -33,12 +33,44 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
+import scipy.sparse as sp
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
 from davinci_fluids.analysis.plugs2d import PlugTracker2D
 
+
+def link_components(link_x: np.ndarray, link_y: np.ndarray, min_cells: int = 2) -> np.ndarray:
+    """Labels (0: none, 1..k in C order of their first cell) of the connected sets of cells
+    joined by links; a cell without any link is in no plug."""
+    nx, ny = link_x.shape
+    idx = np.arange(nx * ny).reshape(nx, ny)
+    ex = np.nonzero(link_x)
+    ey = np.nonzero(link_y)
+    a = np.concatenate([idx[ex], idx[ey]])
+    b = np.concatenate([idx[(ex[0] + 1) % nx, ex[1]], idx[ey[0], (ey[1] + 1) % ny]])
+    graph = sp.coo_matrix((np.ones(a.size), (a, b)), shape=(nx * ny, nx * ny))
+    _, comp = connected_components(graph, directed=False)
+    linked = np.zeros(nx * ny, dtype=bool)
+    linked[a] = True
+    linked[b] = True
+    labels = np.zeros(nx * ny, dtype=np.int64)
+    if not linked.any():
+        return labels.reshape(nx, ny)
+    sizes = np.bincount(comp[linked], minlength=comp.max() + 1)
+    order: dict[int, int] = {}
+    for cell in np.nonzero(linked)[0]:
+        c = int(comp[cell])
+        if sizes[c] < min_cells:
+            continue
+        if c not in order:
+            order[c] = len(order) + 1
+        labels[cell] = order[c]
+    return labels.reshape(nx, ny)
+
+
 __all__ = [
+    "link_components",
     "PlaneTracking",
     "boundary_force",
     "label_plane_plugs",

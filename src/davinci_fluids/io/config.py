@@ -374,17 +374,24 @@ def check_duct(config: Config) -> None:
 #: theirs (:func:`davinci_fluids.io.registry.register_kind`)
 CHECKS: dict[str, Any] = {"channel": check_exact, "pipe": check_pipe, "duct": check_duct}
 
+#: whole-config schemas of the kinds that bring their own (a registered kind's
+#: ``config_schema``, :func:`davinci_fluids.io.registry.register_kind`); every other kind is
+#: validated by :class:`Config`
+CONFIG_SCHEMAS: dict[str, type[Config]] = {}
+
 
 def parse_config(data: dict[str, Any]) -> Config:
     """Validate a config dict (as read from TOML); raises :class:`ConfigError`.
 
     The ``[geometry]`` table is validated first, by the schema of its ``kind``; then the whole
-    config; then the kind's cross-table checks (:data:`CHECKS`).
+    config, by the kind's own schema where it brings one (:data:`CONFIG_SCHEMAS`, else
+    :class:`Config`); then the kind's cross-table checks (:data:`CHECKS`).
     """
     if not isinstance(data, dict):
         raise ConfigError("CONFIG", f"must be a table of tables, got {type(data).__name__}")
     data = dict(data)
     geometry = data.get("geometry", {})
+    kind = "channel"
     if isinstance(geometry, dict):
         kind = geometry.get("kind", "channel")
         schema = GEOMETRIES.get(kind) if isinstance(kind, str) else None
@@ -396,10 +403,11 @@ def parse_config(data: dict[str, Any]) -> Config:
             data["geometry"] = schema.model_validate(geometry)
         except ValidationError as exc:
             raise _config_error(exc, schema, ("geometry",)) from None
+    whole = CONFIG_SCHEMAS.get(kind, Config) if isinstance(kind, str) else Config
     try:
-        config = Config.model_validate(data)
+        config = whole.model_validate(data)
     except ValidationError as exc:
-        raise _config_error(exc, Config) from None
+        raise _config_error(exc, whole) from None
     check = CHECKS.get(config.geometry.kind)
     if check is not None:
         try:

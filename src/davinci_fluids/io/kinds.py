@@ -236,4 +236,7 @@ register_kind(Kind("pipe", PipeGeometry, build_pipe, "1 - r**2", check_pipe,
 register_kind(Kind("duct", DuctGeometry, build_duct, "1 - x**2 - y**2", check_duct,
                    summarize_duct), replace=True)  # fmt: skip
 
+# the plane registers itself beside the built-ins (its own schema and builder)
+import davinci_fluids.io.plane_kind  # noqa: E402, F401
+
 __all__ = ["build_channel", "build_duct", "build_duct_domain", "build_pipe"]

@@ -2,8 +2,10 @@
 
 - :func:`plot_velocity`: profiles with plugs shaded (1D) or maps with plug outlines (2D);
 - :func:`plot_plug_growth`: plug size against time with the fitted and analytic laws;
+- :func:`plot_plane_maps`, :func:`plot_plane_budgets`: a plane run's density and speed
+  maps and its budgets (:mod:`davinci_fluids.plotting.plane`);
 - :func:`figure_files`: the files a run writes (``profiles.png`` or ``velocity_maps.png``,
-  and ``plug_growth.png``).
+  and ``plug_growth.png``; a plane run ``plane_maps.png`` and ``plane_budgets.png``).
 
 Every function takes ``ax=`` and returns the :class:`~matplotlib.figure.Figure`; none sets a
 matplotlib backend (figures are built without pyplot), so a notebook's inline backend keeps
@@ -20,6 +22,12 @@ import xarray as xr
 from matplotlib.figure import Figure
 
 from davinci_fluids.plotting.maps import plot_plug_growth_2d, plot_velocity_maps
+from davinci_fluids.plotting.plane import (
+    is_plane,
+    plot_plane_budgets,
+    plot_plane_field,
+    plot_plane_maps,
+)
 from davinci_fluids.plotting.profiles import plot_growth, plot_profiles
 
 
@@ -29,7 +37,10 @@ def spatial_dims(ds: xr.Dataset) -> int:
 
 
 def plot_velocity(ds: xr.Dataset, path: str | Path | None = None, *, ax: Any = None) -> Figure:
-    """Profiles (1D) or maps (2D) of the velocity with the plugs marked."""
+    """Profiles (1D) or maps (2D) of the velocity with the plugs marked (a plane run: its
+    density and speed maps, :func:`plot_plane_maps`)."""
+    if is_plane(ds):
+        return plot_plane_maps(ds, path, ax=ax)
     draw = {1: plot_profiles, 2: plot_velocity_maps}.get(spatial_dims(ds))
     if draw is None:
         raise ValueError(f"no velocity figure for {spatial_dims(ds)}D data yet")
@@ -48,6 +59,11 @@ def plot_plug_growth(
 
 def figure_files(ds: xr.Dataset, fits: list[dict]) -> dict[str, Callable[[Path], Figure]]:
     """File name → drawing function (taking the path) of every figure a run writes."""
+    if is_plane(ds):  # density and a velocity in the plane: maps and budgets
+        return {
+            "plane_maps.png": lambda p: plot_plane_maps(ds, p),
+            "plane_budgets.png": lambda p: plot_plane_budgets(ds, p),
+        }
     if "velocity" not in ds or "plug_time" not in ds:
         return {}  # these figures show a flow and its plugs
     velocity = {1: "profiles.png", 2: "velocity_maps.png"}.get(spatial_dims(ds))
@@ -62,6 +78,9 @@ def figure_files(ds: xr.Dataset, fits: list[dict]) -> dict[str, Callable[[Path],
 __all__ = [
     "figure_files",
     "plot_growth",
+    "plot_plane_budgets",
+    "plot_plane_field",
+    "plot_plane_maps",
     "plot_plug_growth",
     "plot_plug_growth_2d",
     "plot_profiles",

@@ -300,7 +300,7 @@ def solve_certified(
     polish : callable, optional
         ``u ↦ candidate``: a primal candidate built from the iterate (for example the
         projection onto rigid motions of a region believed to be a plug).  Tried once the gap
-        is within 10³·tol; the candidate's gap is evaluated with the same dual and it is
+        is within 10³ times its target (10³·tol relative, or 10³·atol); the candidate's gap is evaluated with the same dual and it is
         kept only if that certified gap is lower.  A wrong candidate cannot pass.
 
     Returns
@@ -491,7 +491,8 @@ def _iterate(prob: _Problem, q0: np.ndarray | None, tol: float, atol: float, max
                     False)  # fmt: skip
             rel, rnd = ev.rel(ev.gap), ev.rel(ev.rounding)
             target = max(tol * ev.scale, atol)
-            if polish is not None and ev.gap + ev.rounding > target and rel <= _POLISH_REACH * tol:
+            reach = _POLISH_REACH * target  # the same as rel <= 1e3 tol without atol
+            if polish is not None and ev.gap + ev.rounding > target and ev.gap <= reach:
                 cand = _ldexp(np.asarray(polish(_ldexp(u, ks)), dtype=np.float64), -ks)
                 if cand.shape != u.shape:
                     raise ValueError(f"polish returned shape {cand.shape}, expected {u.shape}")

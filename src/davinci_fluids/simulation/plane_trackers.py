@@ -21,12 +21,11 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-import scipy.sparse as sp
-from scipy.sparse.csgraph import connected_components
 
 from davinci_fluids.analysis.channel_records import records_to_variables
 from davinci_fluids.analysis.plugs_plane import (
     PlaneTracking,
+    link_components,
     plane_plug_table,
     plug_records_columns,
     psi_plane,
@@ -79,32 +78,8 @@ class PlaneRecord:
 
 
 def label_links(link_x: np.ndarray, link_y: np.ndarray, min_cells: int = 2) -> np.ndarray:
-    """Plug labels (0: none, 1..k) from the rigid links: connected components of the graph
-    whose edges are the links; a cell without any rigid link is in no plug."""
-    nx, ny = link_x.shape
-    idx = np.arange(nx * ny).reshape(nx, ny)
-    ex = np.nonzero(link_x > 0.5)
-    ey = np.nonzero(link_y > 0.5)
-    a = np.concatenate([idx[ex], idx[ey]])
-    b = np.concatenate([idx[(ex[0] + 1) % nx, ex[1]], idx[ey[0], (ey[1] + 1) % ny]])
-    graph = sp.coo_matrix((np.ones(a.size), (a, b)), shape=(nx * ny, nx * ny))
-    _, comp = connected_components(graph, directed=False)
-    linked = np.zeros(nx * ny, dtype=bool)
-    linked[a] = True
-    linked[b] = True
-    labels = np.zeros(nx * ny, dtype=np.int64)
-    sizes = np.bincount(comp[linked], minlength=comp.max() + 1) if linked.any() else []
-    next_label = 1
-    order = {}
-    for cell in np.nonzero(linked)[0]:  # number by first cell, in C order
-        c = comp[cell]
-        if sizes[c] < min_cells:
-            continue
-        if c not in order:
-            order[c] = next_label
-            next_label += 1
-        labels[cell] = order[c]
-    return labels.reshape(nx, ny)
+    """Plug labels from the snapshot's rigid links (stored as floats)."""
+    return link_components(link_x > 0.5, link_y > 0.5, min_cells)
 
 
 class PlaneTracker(Tracker):

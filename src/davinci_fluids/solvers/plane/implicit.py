@@ -44,6 +44,7 @@ from davinci_fluids.prox.operators import GroupNorm, WallTerm
 from davinci_fluids.prox.primal_dual import solve_certified
 from davinci_fluids.solvers.plane.energy import StoredEnergy
 from davinci_fluids.solvers.plane.mac import NODE_COMPONENTS, MacLayout, SparseOperator
+from davinci_fluids.solvers.plane.rigid import rigid_polish
 
 #: sides of the rectangle in the order the wall terms are stacked
 SIDES = ("left", "right", "bottom", "top")
@@ -109,11 +110,12 @@ class ImplicitResult:
     w: np.ndarray
     density: np.ndarray
     dual: np.ndarray
-    gap: float
+    gap: float  #: gap_abs / max(|P|, |D|, E_ref): ≤ tolerance when converged
     gap_abs: float
     iterations: int
     converged: bool
     message: str
+    polished: bool  #: the returned velocity is a certified rigid polish candidate
     residual: float  #: outer residual of the `paper` closure (NaN for strain_rate)
     outer: int  #: outer iterations
     friction_dissipation: float  #: Δt F(v) + Δt Σ wall terms [J m⁻¹]
@@ -252,10 +254,17 @@ def implicit_step(
         e_ref += v_ref / min(layout.hx, layout.hy) * float(np.sum(kappa * coef))
         if wall_rows:
             e_ref += v_ref * float(np.sum(Wcoef))
+        scale_of[0] = e_ref
         return solve_certified(mass, data, ops, fns_k, tol=tol, max_iter=max_iter, dual0=q0,
-                               rescale=False, atol=tol * e_ref)  # fmt: skip
+                               rescale=False, atol=tol * e_ref, polish=polish)  # fmt: skip
+
+    scale_of = [1.0]
 
     Vop = layout.vorticity_operator() if closure == "paper" else None
+    # candidates whose near-rigid regions are made exactly rigid (kept only if certified
+    # better): links below √tol · max|v| / h are candidate plug links
+    polish = rigid_polish(layout, B, Vop, mass, rotation=closure == "strain_rate",
+                          tol=float(np.sqrt(tol)) / min(layout.hx, layout.hy))  # fmt: skip
     if closure == "paper":
         coef = np.full(layout.nodes, np.sqrt(2.0)) if closure0 is None else closure0.copy()
     else:
@@ -307,8 +316,12 @@ def implicit_step(
         # the wall's impulse on the material is −q_w; its work at the wall speed
         wall_work = float(np.sum(-q_w * Wval))
     return ImplicitResult(
-        u=un, w=wn, density=rho_new, dual=res.dual, gap=res.gap, gap_abs=res.gap_abs,
+        u=un, w=wn, density=rho_new, dual=res.dual, gap_abs=res.gap_abs,
+        # the gap relative to the larger of |P|, |D| and the step's energy scale: the quantity
+        # the stopping rule bounds by the tolerance (docs/plane.md, "One step")
+        gap=res.gap_abs / max(abs(res.primal), abs(res.dual_value), scale_of[0], 1e-300),
         iterations=iterations, converged=res.converged, message=res.message,
+        polished=bool(res.polished),
         residual=residual, outer=outer, friction_dissipation=fric, wall_work=wall_work,
         impulse_pressure=_face_sums(layout, imp_p), impulse_gravity=_face_sums(layout, imp_g),
         impulse_friction=_face_sums(layout, imp_f), impulse_walls=_face_sums(layout, imp_w),

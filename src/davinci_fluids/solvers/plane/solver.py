@@ -35,7 +35,8 @@ from davinci_fluids.model.plane import PLANE_SIDES, PlaneForcing, PlaneMaterial,
 from davinci_fluids.model.profiles import as_profile
 from davinci_fluids.solvers.base import Certificate, Term
 from davinci_fluids.solvers.plane.implicit import WallSpec, implicit_step
-from davinci_fluids.solvers.plane.mac import NODE_COMPONENTS, MacLayout
+from davinci_fluids.solvers.plane.mac import MacLayout
+from davinci_fluids.solvers.plane.rigid import rigid_links
 from davinci_fluids.solvers.plane.transport import advect_momentum, advective_rate
 
 #: budget totals a step reports (each a Term with location "total")
@@ -243,7 +244,7 @@ class PlaneSolver:
         rho = state["density"]
         u, w = state["face_velocity_x"], state["face_velocity_y"]
         totals = dict.fromkeys(BUDGET_TERMS, 0.0)
-        gaps, gap_abs, iters, residuals = [], 0.0, 0, []
+        gaps, gap_abs, iters, residuals, polished = [], 0.0, 0, [], []
         faces_x = np.zeros((3, self.layout.nfx, self.layout.ny))
         faces_y = np.zeros((3, self.layout.nx, self.layout.nfy))
         done, substeps, smallest, failures = 0.0, 0, np.inf, 0
@@ -300,6 +301,7 @@ class PlaneSolver:
             totals["impulse_walls_y"] += float(res.impulse_walls[1]) - float(wall_transport[1])
             self._accumulate_faces(faces_x, faces_y, res, impulse)
             gaps.append(res.gap)
+            polished.append(res.polished)
             gap_abs += res.gap_abs
             iters += res.iterations
             if np.isfinite(res.residual):
@@ -329,8 +331,8 @@ class PlaneSolver:
         terms["impulse_faces_y"] = Term(faces_y, "faces", "kg s-1 s",
                                         "impulses on the y-faces in the step: pressure, friction, gravity+body")  # fmt: skip
         residual = max(residuals) if residuals else float("nan")
-        cert = Certificate(gap=max(gaps), gap_abs=gap_abs, iterations=iters, polished=False,
-                           residual=residual)  # fmt: skip
+        cert = Certificate(gap=max(gaps), gap_abs=gap_abs, iterations=iters,
+                           polished=all(polished), residual=residual)  # fmt: skip
         return PlaneReport(new, terms, cert)
 
     def _accumulate_faces(self, faces_x, faces_y, res, impulse) -> None:
@@ -352,51 +354,25 @@ class PlaneSolver:
 
     # --- rigidity ---------------------------------------------------------------------------
     def strain_tolerance(self, res) -> float:
-        """Strain rate [s⁻¹] below which a link counts as rigid: the certified velocity error
-        ε = √(2 gap_abs / m_min) over the cell size, and a round-off floor."""
+        """Strain rate [s⁻¹] below which a link counts as rigid: a round-off floor for a
+        polished step (its plugs are exactly rigid motions, re-certified), else the certified
+        velocity error ε = √(2 gap_abs / m_min) over the cell size."""
         lay = self.layout
+        vmax = float(max(np.abs(res.u).max(), np.abs(res.w).max(), 1e-300))
+        floor = 1e3 * np.finfo(float).eps * vmax / min(lay.hx, lay.hy)
+        if res.polished:
+            return floor
         mx, my = self.face_masses(res.density)
         m_min = float(min(mx.min(), my.min()))
         eps = np.sqrt(2.0 * max(res.gap_abs, 0.0) / m_min)
-        vmax = float(max(np.abs(res.u).max(), np.abs(res.w).max(), 1e-300))
-        return 4.0 * eps / min(lay.hx, lay.hy) + 1e3 * np.finfo(float).eps * vmax / min(
-            lay.hx, lay.hy
-        )
+        return 4.0 * eps / min(lay.hx, lay.hy) + floor
 
     def rigid_links(self, res) -> tuple[np.ndarray, np.ndarray]:
-        """Per pair of neighbouring cells (x links (nx, ny): cell i to i+1; y links), 1 where
-        the two cells move as one rigid body within the certified precision: both cells'
-        D_xx, D_yy and the shear at the two nodes of their common face vanish (for the
-        ``paper`` closure also the vorticity, since its plugs are ∇v = 0)."""
-        lay = self.layout
-        tol = self.strain_tolerance(res)
-        v = lay.join(res.u, res.w)
-        groups = (self._B @ v).reshape(*lay.nodes, NODE_COMPONENTS)
-        shear = np.abs(groups[..., 0])
-        if self._V is not None:
-            shear = np.hypot(shear, (self._V @ v).reshape(lay.nodes))
-        i = np.arange(lay.nx)
-        j = np.arange(lay.ny)
-        dxx = (res.u[lay.right_face(i)] - res.u[i]) / lay.hx
-        dyy = (res.w[:, lay.top_face(j)] - res.w[:, j]) / lay.hy
-        cell_ok = (np.abs(dxx) <= tol) & (np.abs(dyy) <= tol)
-        nnx, nny = lay.nodes
-        # x link (i, j) -> (i+1, j): their face is x-face i+1, nodes (i+1, j) and (i+1, j+1)
-        kx = lay.right_face(i)
-        jy = lay.top_face(j)
-        link_x = cell_ok & np.roll(cell_ok, -1, axis=0)
-        link_x &= (shear[kx[:, None], j[None, :]] <= tol) & (
-            shear[kx[:, None], jy[None, :]] <= tol
-        )
-        if not lay.periodic[0]:
-            link_x[-1] = False
-        link_y = cell_ok & np.roll(cell_ok, -1, axis=1)
-        link_y &= (shear[i[:, None], jy[None, :]] <= tol) & (
-            shear[kx[:, None], jy[None, :]] <= tol
-        )
-        if not lay.periodic[1]:
-            link_y[:, -1] = False
-        return link_x.astype(float), link_y.astype(float)
+        """Rigid links of a step's result (:func:`~davinci_fluids.solvers.plane.rigid.rigid_links`),
+        as floats (1: rigid) for the snapshot record."""
+        lx, ly = rigid_links(self.layout, self._B, self._V, res.u, res.w,
+                             self.strain_tolerance(res))  # fmt: skip
+        return lx.astype(float), ly.astype(float)
 
     # --- protocol -----------------------------------------------------------------------
     def blank_terms(self) -> dict[str, np.ndarray]:
