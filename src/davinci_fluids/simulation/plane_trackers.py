@@ -144,7 +144,10 @@ class PlaneTracker(Tracker):
                                                   ("plug_id", "cells", "touches_wall")))  # fmt: skip
         out.attrs["events"] = events_attribute(events)
         out.attrs["plug_rule"] = ("cells joined by rigid links: both cells' D_xx, D_yy and the node "
-                                  "shear of their face below 4 eps/h (eps = sqrt(2 gap_abs / m_min))")  # fmt: skip
+                                  "shear of their face (paper: and the vorticity) below the "
+                                  "round-off floor 1e3 eps max|v|/h where the step was polished, "
+                                  "else below min(4 eps/h, sqrt(tol) max|v|/h), eps = "
+                                  "sqrt(2 gap_abs/m_min)")  # fmt: skip
         return out
 
     def _plugs(self, solver, snaps, times, rho, vx, vy):

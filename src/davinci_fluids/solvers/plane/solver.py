@@ -354,18 +354,24 @@ class PlaneSolver:
 
     # --- rigidity ---------------------------------------------------------------------------
     def strain_tolerance(self, res) -> float:
-        """Strain rate [s⁻¹] below which a link counts as rigid: a round-off floor for a
-        polished step (its plugs are exactly rigid motions, re-certified), else the certified
-        velocity error ε = √(2 gap_abs / m_min) over the cell size."""
+        """Strain rate [s⁻¹] below which a link counts as rigid.
+
+        A polished step (:mod:`~davinci_fluids.solvers.plane.rigid`) is rigid to round-off in
+        its plugs: the floor ``1e3 eps max|v| / h``.  Otherwise a link must be rigid both
+        within the certified velocity error ε = √(2 gap_abs / m_min) (4ε/h) *and* below
+        √tolerance · max|v| / h: the certified bound alone is too coarse to tell a slowly
+        shearing region from a rigid one (it once made a whole box "rigid" while its velocity
+        varied by 20 %), and the second bound keeps a region whose velocity differs by more
+        than √tolerance of the flow's scale across a cell from ever being called a plug."""
         lay = self.layout
+        h = min(lay.hx, lay.hy)
         vmax = float(max(np.abs(res.u).max(), np.abs(res.w).max(), 1e-300))
-        floor = 1e3 * np.finfo(float).eps * vmax / min(lay.hx, lay.hy)
+        floor = 1e3 * np.finfo(float).eps * vmax / h
         if res.polished:
             return floor
         mx, my = self.face_masses(res.density)
-        m_min = float(min(mx.min(), my.min()))
-        eps = np.sqrt(2.0 * max(res.gap_abs, 0.0) / m_min)
-        return 4.0 * eps / min(lay.hx, lay.hy) + floor
+        eps = np.sqrt(2.0 * max(res.gap_abs, 0.0) / float(min(mx.min(), my.min())))
+        return floor + min(4.0 * eps / h, np.sqrt(self.tolerance) * vmax / h)
 
     def rigid_links(self, res) -> tuple[np.ndarray, np.ndarray]:
         """Rigid links of a step's result (:func:`~davinci_fluids.solvers.plane.rigid.rigid_links`),
