@@ -8,7 +8,15 @@ from plane_helpers import plane_solver, run_plane
 pytestmark = [pytest.mark.convergence, pytest.mark.slow]
 
 
-@pytest.mark.parametrize("closure", ["strain_rate", "paper"])
+PAPER_CAPACITY = pytest.mark.xfail(
+    strict=True,
+    reason="the printed closure's capacity at grad v = 0 is sqrt(2) gamma p, above the sheared "
+    "plane's gamma p, so each edge cell is held in the plug: 136 cells against 134 (1.6 %) at "
+    "400 cells (issue 10 note; docs/plane.md)",
+)
+
+
+@pytest.mark.parametrize("closure", ["strain_rate", pytest.param("paper", marks=PAPER_CAPACITY)])
 def test_plane_reduction_plug_law(closure):
     """v₀ = U − α(x/x₀)², periodic in y: the centre plug's width 2l with l³ = 3γσx₀²t/(2ρα)
     (THEORY.md §4.2, σ = P(1) = 1) within 1% at 400 cells across."""
