@@ -67,6 +67,29 @@ PLANE_PLUG_UNITS = {
 }  # fmt: skip
 
 
+PLANE_PLUG_LONG_NAMES = {
+    "time": "saved time of the record",
+    "plug_id": "persistent plug id (kept until the plug merges or splits)",
+    "cells": "cells of the plug",
+    "area": "plug area",
+    "mass": "plug mass (PlugMass), per unit depth",
+    "centroid_x": "x of the plug's centre of mass",
+    "centroid_y": "y of the plug's centre of mass",
+    "velocity_x": "x velocity of the plug (momentum / mass)",
+    "velocity_y": "y velocity of the plug (momentum / mass)",
+    "angular_velocity": "angular velocity of the least-squares rigid motion",
+    "normal_force_x": "x normal force (NormalForce): pressure on the plug's boundary",
+    "normal_force_y": "y normal force (NormalForce): pressure on the plug's boundary",
+    "friction_force_x": "x friction force (FrictionForce) on the plug's boundary",
+    "friction_force_y": "y friction force (FrictionForce) on the plug's boundary",
+    "body_force_x": "x gravity and body force on the plug",
+    "body_force_y": "y gravity and body force on the plug",
+    "acceleration_x": "x acceleration (Accel): total force / mass of the plug's faces",
+    "acceleration_y": "y acceleration (Accel): total force / mass of the plug's faces",
+    "touches_wall": "1 where the plug touches a wall",
+}
+
+
 @register_record_type
 @dataclass
 class PlaneRecord:
@@ -140,8 +163,10 @@ class PlaneTracker(Tracker):
         id_maps, rows, events = self._plugs(solver, snaps, times, rho, vx, vy)
         out.variables["plug_id"] = (dims, id_maps, {"units": "1", "long_name":
                                     "plug id (-1 outside plugs)"})  # fmt: skip
-        out.variables.update(records_to_variables(rows, PLANE_PLUG_UNITS,
-                                                  ("plug_id", "cells", "touches_wall")))  # fmt: skip
+        table = records_to_variables(rows, PLANE_PLUG_UNITS, ("plug_id", "cells", "touches_wall"))
+        for column, da in table.items():
+            da.attrs["long_name"] = PLANE_PLUG_LONG_NAMES[column[len("plug_") :]]
+        out.variables.update(table)
         out.attrs["events"] = events_attribute(events)
         out.attrs["plug_rule"] = ("cells joined by rigid links: both cells' D_xx, D_yy and the node "
                                   "shear of their face (paper: and the vorticity) below the "
