@@ -28,6 +28,7 @@ from davinci_fluids.analysis.plugs_plane import (
     link_components,
     plane_plug_table,
     plug_records_columns,
+    psi_normal_speed,
     psi_plane,
 )
 from davinci_fluids.simulation.checkpoint import register_record_type
@@ -160,6 +161,17 @@ class PlaneTracker(Tracker):
         psi = np.array([psi_plane(a, b, lay.hx, lay.hy, per) for a, b in zip(vx, vy, strict=True)])
         out.variables["psi"] = (dims, psi, {"units": "s-2", "long_name":
                                 "psi = 1/2 sum_ij (d_i v_j)^2 (THEORY.md 2.3)"})  # fmt: skip
+        # (PsiNormal): the normal speed of the level sets of ψ, V = −∂ₜψ ∇ψ/|∇ψ|², between
+        # consecutive snapshots (NaN at t = 0 and where ∇ψ = 0)
+        speed = np.full((2, *psi.shape), np.nan)
+        for n in range(1, times.size):
+            dt = float(times[n] - times[n - 1])
+            speed[:, n] = psi_normal_speed(psi[n - 1], psi[n], dt, lay.hx, lay.hy, per)
+        for k, c in enumerate("xy"):
+            out.variables[f"psi_normal_velocity_{c}"] = (dims, speed[k], {
+                "units": "m s-1", "long_name": f"{c} component of the (PsiNormal) velocity "
+                "-d_t psi grad psi / |grad psi|^2 of the level sets of psi, from the previous "
+                "snapshot"})  # fmt: skip
         id_maps, rows, events = self._plugs(solver, snaps, times, rho, vx, vy)
         out.variables["plug_id"] = (dims, id_maps, {"units": "1", "long_name":
                                     "plug id (-1 outside plugs)"})  # fmt: skip
