@@ -65,6 +65,9 @@ def test_example_validates(name):
     assert "valid (plane " in res.stdout and "method grid" in res.stdout
 
 
+# slow tier: tests/cli/test_examples.py runs every example through the CLI by default; this
+# one checks every output variable and column as well (about 30 s for the three)
+@pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(SMALL_EXAMPLES))
 def test_example_runs_end_to_end_on_a_small_grid(tmp_path, name):
     cfg = write(tmp_path, _small(name))

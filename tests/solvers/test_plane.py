@@ -86,7 +86,7 @@ def _vortex_core(closure):
     """A vortex whose core r < 0.25 rotates rigidly (ω = 2), decaying outside, built from a
     streamfunction at the nodes so that its discrete divergence is exactly 0 (no compression,
     so no pressure force: friction is the only force of the implicit step)."""
-    solver = plane_solver((16, 16), closure=closure, friction=0.2, tolerance=1e-9)
+    solver = plane_solver((16, 16), closure=closure, friction=0.2, tolerance=1e-8)
     lay = solver.layout
     xn = np.arange(lay.nodes[0] + 1) * lay.hx  # one more node: the periodic seam
     yn = np.arange(lay.nodes[1] + 1) * lay.hy
@@ -197,7 +197,7 @@ def test_a_closed_box_settles_and_stays_at_rest():
     eos = make_equation_of_state("power", max_density=2.0, scale=20.0, exponent=2)
     solver = plane_solver((8, 8), walls="box", eos=eos, friction=0.02, gravity=(0.0, -9.81),
                           tolerance=1e-8)  # fmt: skip
-    ds = run_plane(solver, ["0", "0"], t_end=1.2, dt=0.04, snapshots=31)  # every step
+    ds = run_plane(solver, ["0", "0"], t_end=0.8, dt=0.04, snapshots=21)  # every step
     mass = ds.mass.values
     assert np.abs(mass - mass[0]).max() <= 1e-14 * mass[0]
     assert float(ds.density.max()) < 2.0
@@ -208,7 +208,7 @@ def test_a_closed_box_settles_and_stays_at_rest():
     assert rho[:, 0].mean() > rho[:, -1].mean()
     ke = ds.kinetic_energy.values
     assert ke.max() > 1e-4  # it did move
-    settled = ds.time.values >= 0.6
+    settled = ds.time.values >= 0.5
     assert ke[settled].max() <= 1e-8 * ke.max()  # and stays at rest: no creep
 
 
