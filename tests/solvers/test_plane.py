@@ -189,6 +189,28 @@ def test_the_two_closures_differ_off_unidirectional_flows():
     assert int(b.step_outer_failures.values.sum()) >= 0
 
 
+def test_gravity_along_a_periodic_axis_drives_the_flow():
+    """Along a periodic axis gravity is a uniform body force: a frictionless uniform layer
+    accelerates at g (v_y = g t), and its work is the kinetic energy it gains plus the
+    numerical dissipation of implicit Euler."""
+    solver = plane_solver((8, 8), walls="channel", friction=0.0, gravity=(0.0, 2.0))
+    ds = run_plane(solver, ["0", "0"], t_end=0.1, dt=0.02, snapshots=3)
+    np.testing.assert_allclose(ds.velocity_y.values[-1], 0.2, rtol=1e-9)
+    # the work is the kinetic energy gained plus implicit Euler's ½M(gΔt)² per step
+    gained = ds.kinetic_energy.values[-1] + ds.numerical_dissipation.values[-1]
+    np.testing.assert_allclose(ds.work_body_force.values[-1], gained, rtol=1e-9)
+    n = int(ds.attrs["steps_done"])  # equal steps (shortened to land on the snapshots)
+    np.testing.assert_allclose(ds.numerical_dissipation.values[-1], n * 0.5 * (2.0 * 0.1 / n) ** 2,
+                               rtol=1e-9)  # fmt: skip
+
+
+def test_a_tensile_mean_stress_carries_no_friction():
+    """σ⁰ with tr σ⁰ < −2P: the friction strength is clipped at 0 (no crash)."""
+    solver = plane_solver((6, 6), background_stress=((-5.0, 0.0), (0.0, -5.0)))
+    ds = run_plane(solver, BUMP, t_end=0.01, dt=0.01, snapshots=2)
+    assert float(ds.friction_dissipation.values[-1]) == 0.0
+
+
 # --- compaction ----------------------------------------------------------------------------
 def test_a_closed_box_settles_and_stays_at_rest():
     """A closed free-slip box under gravity with a stiff power law (sound speed ≫ flow speed):

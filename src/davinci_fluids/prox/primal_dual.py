@@ -484,7 +484,7 @@ def _iterate(prob: _Problem, q0: np.ndarray | None, tol: float, atol: float, max
                 return _Run(u, q, ev, it, True, (
                     f"converged: P(u) = 0 after {it} iterations and P >= 0, so u is an exact "
                     "minimiser (u = w, K u = 0)"), restarts, False)  # fmt: skip
-            if ev.scale < _TINY:
+            if ev.scale < _TINY and atol <= 0.0:  # with atol the absolute target decides
                 return _Run(u, q, ev, it, False, (
                     f"not converged: |P| and |D| are below {_TINY:.0e} (P = {ev.primal:.3e}), so "
                     "the relative gap is meaningless (underflow); rescale the problem"), restarts,

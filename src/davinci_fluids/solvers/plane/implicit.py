@@ -126,7 +126,9 @@ class ImplicitResult:
     impulse_walls: np.ndarray  #: total (x, y) impulse of wall friction [kg s⁻¹]
     closure_coefficient: np.ndarray | None  #: c per node (paper closure), for warm starts
     face_flux_density: tuple[np.ndarray, np.ndarray]  #: ρ̂ on x- and y-faces
-    friction_face_force: tuple[np.ndarray, np.ndarray]  #: friction impulse per face
+    friction_face_force: tuple[
+        np.ndarray, np.ndarray
+    ]  #: volume and wall friction impulse per face
     pressure_face_impulse: tuple[np.ndarray, np.ndarray]  #: pressure impulse per face
     gravity_face_impulse: tuple[np.ndarray, np.ndarray]  #: gravity impulse per face
 
@@ -176,7 +178,8 @@ def implicit_step(
     walls
         A :class:`WallSpec` per side.
     gravity, potential
-        g (2,) [m s⁻²] (for the impulse report) and φ = −g·x per cell [J kg⁻¹].
+        g along the walled axes (2,) [m s⁻²] (for the energy scale) and φ = −g·x per cell
+        [J kg⁻¹] (gravity along a periodic axis comes in ``body_impulse``).
     body_impulse
         Δt f / ρ_face added to ``w`` on each face [m s⁻¹], or None.
     tol, max_iter, dual0
@@ -201,7 +204,9 @@ def implicit_step(
     Dmat = layout.divergence_matrix(rhat_x, rhat_y) * dt
     B = layout.strain_operator()
     pressure = eos.pressure(rho)
-    p_iso = pressure + 0.5 * float(np.trace(background_stress))
+    # the mean normal stress; a tensile mean stress (a negative σ⁰ trace beyond P) carries no
+    # Coulomb friction: the strength is clipped at 0, as at the walls
+    p_iso = np.maximum(pressure + 0.5 * float(np.trace(background_stress)), 0.0)
     cells, count, _ = layout.node_cells()
     p_cells = p_iso.ravel()
     p_node = np.where(cells >= 0, p_cells[np.maximum(cells, 0)], 0.0).sum(axis=2) / np.maximum(
@@ -326,7 +331,7 @@ def implicit_step(
         impulse_pressure=_face_sums(layout, imp_p), impulse_gravity=_face_sums(layout, imp_g),
         impulse_friction=_face_sums(layout, imp_f), impulse_walls=_face_sums(layout, imp_w),
         closure_coefficient=coef if closure == "paper" else None,
-        face_flux_density=(rhat_x, rhat_y), friction_face_force=layout.split(imp_f),
+        face_flux_density=(rhat_x, rhat_y), friction_face_force=layout.split(imp_f + imp_w),
         pressure_face_impulse=layout.split(imp_p), gravity_face_impulse=layout.split(imp_g),
     )  # fmt: skip
 

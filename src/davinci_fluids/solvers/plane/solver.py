@@ -11,7 +11,7 @@ One loop step of size Δt (the ``[run] dt``, the largest step) is cut into subst
 The substep is bounded by the advective CFL only, ``Δt (|u|/hx + |w|/hy) ≤ cfl``; the sound
 speed never enters, since the pressure is implicit in the new density.  A substep whose
 solve is not certified, whose new density leaves ``[0, ρ_c)`` or whose new velocity breaks
-the CFL by more than a factor 2 is retried with half the size (at most ``max_retries``
+the transport's bound ``Δt (|u|/hx + |w|/hy) ≤ 0.5`` is retried with half the size (at most ``max_retries``
 times, then the run stops with :class:`~davinci_fluids.errors.SimulationError` and the last
 good snapshot).
 
@@ -123,7 +123,14 @@ class PlaneSolver:
         self.layout = MacLayout(nx, ny, grid.spacing[0], grid.spacing[1], tuple(grid.periodic))
         xc, yc = grid.centers(0), grid.centers(1)
         self.X, self.Y = np.meshgrid(xc, yc, indexing="ij")
-        self.potential = forcing.potential(self.X, self.Y)
+        # gravity enters as a potential φ = −g·x only along walled axes: along a periodic axis
+        # φ would jump at the seam, so that component acts as a uniform body force instead
+        # (docs/plane.md, "Gravity along a periodic axis")
+        periodic = np.array(grid.periodic, dtype=bool)
+        g = np.asarray(forcing.gravity, dtype=float)
+        self.gravity_potential = np.where(periodic, 0.0, g)
+        self.gravity_kick = np.where(periodic, g, 0.0)
+        self.potential = -(self.gravity_potential[0] * self.X + self.gravity_potential[1] * self.Y)
         lay = self.layout
         xf = grid.lower[0] + np.arange(lay.nfx) * lay.hx
         yf = grid.lower[1] + np.arange(lay.nfy) * lay.hy
@@ -205,16 +212,23 @@ class PlaneSolver:
         return out
 
     def _body_impulse(self, rho, t: float, h: float):
-        if self.forcing.body_force is None:
+        """(velocity kick, impulse) per face of the body force and of gravity along the
+        periodic axes, or (None, None) when there is neither."""
+        kick_g = self.gravity_kick
+        if self.forcing.body_force is None and not np.any(kick_g):
             return None, None
-        fx = self.forcing.body_force_at(*self.face_x, t)[0]
-        fy = self.forcing.body_force_at(*self.face_y, t)[1]
-        mx, my = self.face_masses(rho)
-        A = self.layout.area
         lay = self.layout
-        fx = np.where(lay.free_u, fx, 0.0)
-        fy = np.where(lay.free_w, fy, 0.0)
-        return (h * fx * A / mx, h * fy * A / my), (h * fx * A, h * fy * A)
+        A = lay.area
+        mx, my = self.face_masses(rho)
+        if self.forcing.body_force is not None:
+            fx = self.forcing.body_force_at(*self.face_x, t)[0]
+            fy = self.forcing.body_force_at(*self.face_y, t)[1]
+        else:
+            fx, fy = np.zeros(mx.shape), np.zeros(my.shape)
+        # impulse of the force density f on a face's dual cell, plus its mass times g
+        ix = np.where(lay.free_u, h * (fx * A + mx * kick_g[0]), 0.0)
+        iy = np.where(lay.free_w, h * (fy * A + my * kick_g[1]), 0.0)
+        return (ix / mx, iy / my), (ix, iy)
 
     def _substep(self, rho, u, w, t: float, h: float):
         mat = self.material
@@ -222,7 +236,7 @@ class PlaneSolver:
         return implicit_step(
             self.layout, self.eos, rho, u, w, h, friction=mat.friction, closure=mat.closure,
             background_stress=mat.background_stress, walls=self._wall_specs(t + h),
-            gravity=self.forcing.gravity, potential=self.potential, body_impulse=kick,
+            gravity=self.gravity_potential, potential=self.potential, body_impulse=kick,
             tol=self.tolerance, max_iter=self.max_iter, dual0=self._dual,
             closure0=self._closure, density_floor=self.density_floor, order=self.order,
         ), impulse  # fmt: skip
@@ -235,8 +249,10 @@ class PlaneSolver:
             return f"the density became negative (min {np.nanmin(rho):.3g})"
         if rho.max() >= self.material.max_density:
             return f"the density reached max_density ({rho.max():.6g})"
-        if advective_rate(self.layout, res.u, res.w) * h > 2.0 * self.cfl:
-            return "the new velocity breaks the advective CFL"
+        if advective_rate(self.layout, res.u, res.w) * h > 0.5:
+            # transport is a convex combination (maximum principle, no kinetic energy gained)
+            # only below this bound
+            return "the new velocity breaks the advective CFL (0.5)"
         return None
 
     def step(self, state: State, t: float, dt: float) -> PlaneReport:
@@ -310,7 +326,7 @@ class PlaneSolver:
             self._dual = res.dual
             self._closure = res.closure_coefficient
             rho, u, w = res.density, un, wn
-            done += h
+            done = dt if h == remaining else done + h  # the last substep lands on dt exactly
             substeps += 1
             smallest = min(smallest, h)
             last = res
@@ -326,9 +342,9 @@ class PlaneSolver:
         terms["rigid_links_x"], terms["rigid_links_y"] = (
             Term(a, "faces", "1", "cell links that move rigidly") for a in self.rigid_links(last)
         )
-        terms["impulse_faces_x"] = Term(faces_x, "faces", "kg s-1 s",
+        terms["impulse_faces_x"] = Term(faces_x, "faces", "kg s-1",
                                         "impulses on the x-faces in the step: pressure, friction, gravity+body")  # fmt: skip
-        terms["impulse_faces_y"] = Term(faces_y, "faces", "kg s-1 s",
+        terms["impulse_faces_y"] = Term(faces_y, "faces", "kg s-1",
                                         "impulses on the y-faces in the step: pressure, friction, gravity+body")  # fmt: skip
         residual = max(residuals) if residuals else float("nan")
         cert = Certificate(gap=max(gaps), gap_abs=gap_abs, iterations=iters,
