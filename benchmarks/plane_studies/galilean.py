@@ -6,24 +6,14 @@ import sys
 import time
 
 import numpy as np
-from common import BUMP, plane_solver, run_plane
+from common import galilean_pair
 
 V, T = 0.5, 0.125
 out = []
 for n in [int(a) for a in sys.argv[1:]] or [16, 32]:
     dt = T / (n // 2)
     t0 = time.perf_counter()
-    a = run_plane(
-        plane_solver((n, n), friction=0.3, tolerance=1e-6), BUMP, t_end=T, dt=dt, snapshots=2
-    )
-    b = run_plane(
-        plane_solver((n, n), friction=0.3, tolerance=1e-6),
-        [f"{V}+{BUMP[0]}", BUMP[1]],
-        t_end=T,
-        dt=dt,
-        snapshots=2,
-    )
-    s = n // 16
+    a, b, s = galilean_pair(n, V, T)
     assert abs(float(a.time[-1]) - T) < 1e-12 and abs(float(b.time[-1]) - T) < 1e-12
     res = dict(
         n=n,

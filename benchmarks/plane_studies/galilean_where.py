@@ -1,21 +1,10 @@
 """Where the Galilean defect of study 2 sits at 32^2 (same settings as galilean.py)."""
 
 import numpy as np
-from common import BUMP, plane_solver, run_plane
+from common import galilean_pair
 
 V, T, n = 0.5, 0.125, 32
-dt = T / (n // 2)
-a = run_plane(
-    plane_solver((n, n), friction=0.3, tolerance=1e-6), BUMP, t_end=T, dt=dt, snapshots=2
-)
-b = run_plane(
-    plane_solver((n, n), friction=0.3, tolerance=1e-6),
-    [f"{V}+{BUMP[0]}", BUMP[1]],
-    t_end=T,
-    dt=dt,
-    snapshots=2,
-)
-s = n // 16
+a, b, s = galilean_pair(n, V, T)
 pid = np.roll(a.plug_id.values[-1], s, axis=0)
 print("plug_id values", np.unique(pid))
 for k, off in (("density", 0), ("velocity_x", V), ("velocity_y", 0)):

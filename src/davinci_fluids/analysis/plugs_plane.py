@@ -76,6 +76,7 @@ __all__ = [
     "label_plane_plugs",
     "plane_plug_records",
     "plane_plug_table",
+    "plane_table_columns",
     "plug_records_columns",
     "psi_normal_speed",
     "psi_plane",
@@ -91,6 +92,9 @@ plug_records_columns: tuple[str, ...] = (
     "velocity_x", "velocity_y", "angular_velocity", "normal_force_x", "normal_force_y",
     "friction_force_x", "friction_force_y", "acceleration_x", "acceleration_y", "touches_wall",
 )  # fmt: skip
+#: the columns of a plane run's ``plugs.csv``: the records, then the gravity and body force on
+#: the plug that the plane's tracker adds for (Accel)
+plane_table_columns: tuple[str, ...] = (*plug_records_columns, "body_force_x", "body_force_y")
 
 
 # --- faces and connectivity ------------------------------------------------------------------

@@ -23,7 +23,7 @@ import numpy as np
 import xarray as xr
 
 from davinci_fluids.analysis.channel_records import PLUG_COLUMNS
-from davinci_fluids.analysis.plugs_plane import plug_records_columns as PLUG_COLUMNS_PLANE
+from davinci_fluids.analysis.plugs_plane import plane_table_columns as PLUG_COLUMNS_PLANE
 from davinci_fluids.analysis.section_records import PLUG_COLUMNS_2D
 
 
@@ -66,13 +66,7 @@ def plug_table_csv(ds: xr.Dataset) -> str:
     # the columns of the run's model: a plane run's plugs move in the plane (two velocity
     # components and a rotation), a duct's have areas, a 1D run's edges
     if "plug_angular_velocity" in ds:
-        columns: tuple[str, ...] = tuple(PLUG_COLUMNS_PLANE)
-        # then any further column the plane's table has (its body force), in the Dataset's order
-        columns += tuple(
-            name[len("plug_") :] for name, var in ds.data_vars.items()
-            if name.startswith("plug_") and var.dims == ("plug_record",)
-            and name[len("plug_") :] not in columns
-        )  # fmt: skip
+        columns: tuple[str, ...] = PLUG_COLUMNS_PLANE
     else:
         columns = PLUG_COLUMNS_2D if "plug_area" in ds else PLUG_COLUMNS
     names = [c for c in columns if f"plug_{c}" in ds]  # a model without plugs has none

@@ -222,6 +222,13 @@ class EquationOfState:
     # ----------------------------------------------------------------------------------------
     # Shared machinery.
 
+    def _check_parameters(self, **meanings: str) -> None:
+        """Check the named fields (in this order) as finite positive numbers, each refused under
+        its config key with its meaning (``max_density`` is a ``[material]`` key)."""
+        for name, meaning in meanings.items():
+            key = _max_density_key(self.key) if name == "max_density" else f"{self.key}.{name}"
+            object.__setattr__(self, name, _number(getattr(self, name), key, meaning))
+
     def _setup_range(self) -> None:
         """The range of t that float64 densities can reach: ``[t_low, t_high]``."""
         rc = self.max_density
@@ -428,15 +435,8 @@ class PowerLaw(EquationOfState):
     law: ClassVar[str] = "power"
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "scale", _number(self.scale, f"{self.key}.scale", "P0 [Pa]"))
-        object.__setattr__(
-            self,
-            "max_density",
-            _number(self.max_density, _max_density_key(self.key), "rho_c [kg m-3]"),
-        )
-        object.__setattr__(
-            self, "exponent", _number(self.exponent, f"{self.key}.exponent", "n, dimensionless")
-        )
+        self._check_parameters(scale="P0 [Pa]", max_density="rho_c [kg m-3]",
+                               exponent="n, dimensionless")  # fmt: skip
         self._setup_range()
         object.__setattr__(self, "_h0", 0.0 if self.exponent > 1 else -np.inf)
 
@@ -540,12 +540,7 @@ class LogLaw(EquationOfState):
     law: ClassVar[str] = "log"
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "scale", _number(self.scale, f"{self.key}.scale", "P0 [Pa]"))
-        object.__setattr__(
-            self,
-            "max_density",
-            _number(self.max_density, _max_density_key(self.key), "rho_c [kg m-3]"),
-        )
+        self._check_parameters(scale="P0 [Pa]", max_density="rho_c [kg m-3]")
         self._setup_range()
         object.__setattr__(self, "_h0", -np.inf)
 
@@ -766,11 +761,7 @@ class ExpressionLaw(EquationOfState):
 
     def __post_init__(self) -> None:
         key = f"{self.key}.expression"
-        object.__setattr__(
-            self,
-            "max_density",
-            _number(self.max_density, _max_density_key(self.key), "rho_c [kg m-3]"),
-        )
+        self._check_parameters(max_density="rho_c [kg m-3]")
         profile = as_profile(self.expression, ("rho",), key)
         spec = profile.spec
         if profile.is_constant:

@@ -58,36 +58,27 @@ STEP_LOG = {
     "step_smallest_substep": ("smallest_substep", "s", "smallest substep of the step"),
     "step_outer_failures": ("outer_failures", "1", "substeps whose paper iteration did not converge"),
 }  # fmt: skip
-PLANE_PLUG_UNITS = {
-    "time": "s", "plug_id": "1", "cells": "1", "area": "m2", "mass": "kg m-1",
-    "centroid_x": "m", "centroid_y": "m", "velocity_x": "m s-1", "velocity_y": "m s-1",
-    "angular_velocity": "s-1", "normal_force_x": "N m-1", "normal_force_y": "N m-1",
-    "friction_force_x": "N m-1", "friction_force_y": "N m-1", "body_force_x": "N m-1",
-    "body_force_y": "N m-1", "acceleration_x": "m s-2", "acceleration_y": "m s-2",
-    "touches_wall": "1",
-}  # fmt: skip
-
-
-PLANE_PLUG_LONG_NAMES = {
-    "time": "saved time of the record",
-    "plug_id": "persistent plug id (kept until the plug merges or splits)",
-    "cells": "cells of the plug",
-    "area": "plug area",
-    "mass": "plug mass (PlugMass), per unit depth",
-    "centroid_x": "x of the plug's centre of mass",
-    "centroid_y": "y of the plug's centre of mass",
-    "velocity_x": "x velocity of the plug (momentum / mass)",
-    "velocity_y": "y velocity of the plug (momentum / mass)",
-    "angular_velocity": "angular velocity of the least-squares rigid motion",
-    "normal_force_x": "x normal force (NormalForce): pressure on the plug's boundary",
-    "normal_force_y": "y normal force (NormalForce): pressure on the plug's boundary",
-    "friction_force_x": "x friction force (FrictionForce) on the plug's boundary",
-    "friction_force_y": "y friction force (FrictionForce) on the plug's boundary",
-    "body_force_x": "x gravity and body force on the plug",
-    "body_force_y": "y gravity and body force on the plug",
-    "acceleration_x": "x acceleration (Accel): total force / mass of the plug's faces",
-    "acceleration_y": "y acceleration (Accel): total force / mass of the plug's faces",
-    "touches_wall": "1 where the plug touches a wall",
+#: the plug table's columns: name -> (units, long name), in the Dataset's order
+PLANE_PLUG_COLUMNS = {
+    "time": ("s", "saved time of the record"),
+    "plug_id": ("1", "persistent plug id (kept until the plug merges or splits)"),
+    "cells": ("1", "cells of the plug"),
+    "area": ("m2", "plug area"),
+    "mass": ("kg m-1", "plug mass (PlugMass), per unit depth"),
+    "centroid_x": ("m", "x of the plug's centre of mass"),
+    "centroid_y": ("m", "y of the plug's centre of mass"),
+    "velocity_x": ("m s-1", "x velocity of the plug (momentum / mass)"),
+    "velocity_y": ("m s-1", "y velocity of the plug (momentum / mass)"),
+    "angular_velocity": ("s-1", "angular velocity of the least-squares rigid motion"),
+    "normal_force_x": ("N m-1", "x normal force (NormalForce): pressure on the plug's boundary"),
+    "normal_force_y": ("N m-1", "y normal force (NormalForce): pressure on the plug's boundary"),
+    "friction_force_x": ("N m-1", "x friction force (FrictionForce) on the plug's boundary"),
+    "friction_force_y": ("N m-1", "y friction force (FrictionForce) on the plug's boundary"),
+    "body_force_x": ("N m-1", "x gravity and body force on the plug"),
+    "body_force_y": ("N m-1", "y gravity and body force on the plug"),
+    "acceleration_x": ("m s-2", "x acceleration (Accel): total force / mass of the plug's faces"),
+    "acceleration_y": ("m s-2", "y acceleration (Accel): total force / mass of the plug's faces"),
+    "touches_wall": ("1", "1 where the plug touches a wall"),
 }
 
 
@@ -175,9 +166,10 @@ class PlaneTracker(Tracker):
         id_maps, rows, events = self._plugs(solver, snaps, times, rho, vx, vy)
         out.variables["plug_id"] = (dims, id_maps, {"units": "1", "long_name":
                                     "plug id (-1 outside plugs)"})  # fmt: skip
-        table = records_to_variables(rows, PLANE_PLUG_UNITS, ("plug_id", "cells", "touches_wall"))
+        units = {name: unit for name, (unit, _) in PLANE_PLUG_COLUMNS.items()}
+        table = records_to_variables(rows, units, ("plug_id", "cells", "touches_wall"))
         for column, da in table.items():
-            da.attrs["long_name"] = PLANE_PLUG_LONG_NAMES[column[len("plug_") :]]
+            da.attrs["long_name"] = PLANE_PLUG_COLUMNS[column[len("plug_") :]][1]
         out.variables.update(table)
         out.attrs["events"] = events_attribute(events)
         out.attrs["plug_rule"] = ("cells joined by rigid links: both cells' D_xx, D_yy and the node "

@@ -43,8 +43,13 @@ import scipy.sparse as sp
 from davinci_fluids.prox.operators import GroupNorm, WallTerm
 from davinci_fluids.prox.primal_dual import solve_certified
 from davinci_fluids.solvers.plane.energy import StoredEnergy
-from davinci_fluids.solvers.plane.mac import NODE_COMPONENTS, MacLayout, SparseOperator
-from davinci_fluids.solvers.plane.rigid import rigid_polish
+from davinci_fluids.solvers.plane.mac import (
+    NODE_COMPONENTS,
+    MacLayout,
+    SparseOperator,
+    face_neighbours,
+)
+from davinci_fluids.solvers.plane.rigid import certified_strain_error, rigid_polish
 
 #: sides of the rectangle in the order the wall terms are stacked
 SIDES = ("left", "right", "bottom", "top")
@@ -80,10 +85,7 @@ def upwind_face_density(layout: MacLayout, rho: np.ndarray, u: np.ndarray, w: np
         slope = minmod(f - left, right - f) if order == 2 else np.zeros_like(f)
         high_edge = f + 0.5 * slope  # value at the cell's high face
         low_edge = f - 0.5 * slope
-        nf = v.shape[0]
-        k = np.arange(nf)
-        lo = (k - 1) % n if periodic else np.clip(k - 1, 0, n - 1)
-        hi = k % n if periodic else np.clip(k, 0, n - 1)
+        lo, hi = (np.clip(c, 0, n - 1) for c in face_neighbours(n, periodic))
         from_low = high_edge[lo]
         from_high = low_edge[hi]
         mean = 0.5 * (f[lo] + f[hi])
@@ -195,8 +197,7 @@ def implicit_step(
     """
     nx, ny = layout.nx, layout.ny
     A = layout.area
-    fx, fy = layout.face_average(rho)
-    mass = layout.join(np.maximum(fx, density_floor), np.maximum(fy, density_floor)) * A
+    mass = layout.join(*layout.face_masses(rho, density_floor))
     data = layout.join(u, w)
     if body_impulse is not None:
         data = data + layout.join(*body_impulse)
@@ -259,11 +260,9 @@ def implicit_step(
         e_ref += v_ref / min(layout.hx, layout.hy) * float(np.sum(kappa * coef))
         if wall_rows:
             e_ref += v_ref * float(np.sum(Wcoef))
-        scale_of[0] = e_ref
-        return solve_certified(mass, data, ops, fns_k, tol=tol, max_iter=max_iter, dual0=q0,
-                               rescale=False, atol=tol * e_ref, polish=polish)  # fmt: skip
-
-    scale_of = [1.0]
+        result = solve_certified(mass, data, ops, fns_k, tol=tol, max_iter=max_iter, dual0=q0,
+                                 rescale=False, atol=tol * e_ref, polish=polish)  # fmt: skip
+        return result, e_ref
 
     Vop = layout.vorticity_operator() if closure == "paper" else None
     # candidates whose near-rigid regions are made exactly rigid (kept only if certified
@@ -274,7 +273,7 @@ def implicit_step(
         coef = np.full(layout.nodes, np.sqrt(2.0)) if closure0 is None else closure0.copy()
     else:
         coef = np.ones(layout.nodes)
-    res = solve(coef, dual0)
+    res, e_ref = solve(coef, dual0)
     iterations = res.iterations
     residual = float("nan")
     outer = 1
@@ -282,10 +281,10 @@ def implicit_step(
         v_prev = res.u
         for _ in range(max_outer):
             outer += 1
-            coef = _paper_coefficient(
-                B, Vop, res.u, layout, tol_g=_rigid_tolerance(res, mass, layout)
-            )
-            res = solve(coef, res.dual)
+            h = min(layout.hx, layout.hy)
+            tol_g = certified_strain_error(res.gap_abs, float(mass.min()), h)
+            coef = _paper_coefficient(B, Vop, res.u, layout, tol_g=tol_g)
+            res, e_ref = solve(coef, res.dual)
             iterations += res.iterations
             norm = max(float(np.sqrt(np.sum(mass * res.u**2))),
                        float(np.sqrt(np.sum(mass * data**2))), 1e-300)  # fmt: skip
@@ -324,7 +323,7 @@ def implicit_step(
         u=un, w=wn, density=rho_new, dual=res.dual, gap_abs=res.gap_abs,
         # the gap relative to the larger of |P|, |D| and the step's energy scale: the quantity
         # the stopping rule bounds by the tolerance (docs/plane.md, "One step")
-        gap=res.gap_abs / max(abs(res.primal), abs(res.dual_value), scale_of[0], 1e-300),
+        gap=res.gap_abs / max(abs(res.primal), abs(res.dual_value), e_ref, 1e-300),
         iterations=iterations, converged=res.converged, message=res.message,
         polished=bool(res.polished),
         residual=residual, outer=outer, friction_dissipation=fric, wall_work=wall_work,
@@ -334,13 +333,6 @@ def implicit_step(
         face_flux_density=(rhat_x, rhat_y), friction_face_force=layout.split(imp_f + imp_w),
         pressure_face_impulse=layout.split(imp_p), gravity_face_impulse=layout.split(imp_g),
     )  # fmt: skip
-
-
-def _rigid_tolerance(res, mass: np.ndarray, layout: MacLayout) -> float:
-    """The strain rate below which a node counts as rigid: the certified velocity error
-    ε = √(2 gap_abs / m_min) over the cell size."""
-    eps = np.sqrt(2.0 * max(res.gap_abs, 0.0) / float(mass.min()))
-    return 4.0 * eps / min(layout.hx, layout.hy)
 
 
 def _paper_coefficient(B, Vop, v: np.ndarray, layout: MacLayout, tol_g: float) -> np.ndarray:

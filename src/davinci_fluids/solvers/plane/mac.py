@@ -35,6 +35,17 @@ from davinci_fluids.prox.operators import LinearOperator
 NODE_COMPONENTS = 9
 
 
+def face_neighbours(cells: int, periodic: bool) -> tuple[np.ndarray, np.ndarray]:
+    """For each face along an axis of ``cells`` cells (``cells`` faces when periodic, else
+    ``cells + 1``): the cell on its low and on its high side, −1 and ``cells`` beyond the box
+    edges of a walled axis (a periodic axis wraps: face 0 joins the last cell to the first)."""
+    if periodic:
+        k = np.arange(cells)
+        return (k - 1) % cells, k % cells
+    k = np.arange(cells + 1)
+    return k - 1, k
+
+
 @dataclass(frozen=True)
 class MacLayout:
     """Sizes and index maps of a MAC grid over ``[x0, x1] × [y0, y1]``.
@@ -140,17 +151,11 @@ class MacLayout:
     def face_cells_x(self) -> tuple[np.ndarray, np.ndarray]:
         """For each x-face ``(k, j)``: the cell columns on its low and high side (−1 or nx
         where the face is a wall), shape ``(nfx,)`` each."""
-        k = np.arange(self.nfx)
-        low = (k - 1) % self.nx if self.periodic[0] else k - 1
-        high = k % self.nx if self.periodic[0] else k
-        return low, high
+        return face_neighbours(self.nx, self.periodic[0])
 
     def face_cells_y(self) -> tuple[np.ndarray, np.ndarray]:
         """For each y-face row ``l``: the cell rows below and above it."""
-        ll = np.arange(self.nfy)
-        low = (ll - 1) % self.ny if self.periodic[1] else ll - 1
-        high = ll % self.ny if self.periodic[1] else ll
-        return low, high
+        return face_neighbours(self.ny, self.periodic[1])
 
     # --- interpolation ------------------------------------------------------------------------
     def face_average(self, cell: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -163,6 +168,13 @@ class MacLayout:
         lo_c, hi_c = np.clip(lo, 0, self.ny - 1), np.clip(hi, 0, self.ny - 1)
         fy = 0.5 * (cell[:, lo_c] + cell[:, hi_c])
         return fx, fy
+
+    def face_masses(self, rho: np.ndarray, floor: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+        """Dual-cell masses ``max(ρ_face, floor) hx hy`` of the x- and y-faces [kg m⁻¹], with
+        ρ_face the mean of the two cells (:meth:`face_average`): the inertia of the implicit
+        step and of the momentum transport."""
+        fx, fy = self.face_average(rho)
+        return np.maximum(fx, floor) * self.area, np.maximum(fy, floor) * self.area
 
     def cell_velocity(self, u: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Cell-centred velocity: the mean of each cell's two faces."""
@@ -210,13 +222,15 @@ class MacLayout:
         shape ``(nnx, nny, 4)``, in the order (low x, low y), (high x, low y), (low x, high y),
         (high x, high y); and the count of existing ones ``(nnx, nny)``; and whether the node
         is interior (all four cells exist, so its shear is defined)."""
+        return self._node_cells
+
+    @cached_property
+    def _node_cells(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        # built once per grid: the implicit step uses it every substep
         nnx, nny = self.nodes
-        k = np.arange(nnx)
-        ll = np.arange(nny)
-        xl = (k - 1) % self.nx if self.periodic[0] else k - 1
-        xh = k % self.nx if self.periodic[0] else k
-        yl = (ll - 1) % self.ny if self.periodic[1] else ll - 1
-        yh = ll % self.ny if self.periodic[1] else ll
+        # node k lies on the face line k: its cells are that face's neighbours
+        xl, xh = self.face_cells_x()
+        yl, yh = self.face_cells_y()
         out = np.empty((nnx, nny, 4), dtype=np.int64)
         for c, (cx, cy) in enumerate(((xl, yl), (xh, yl), (xl, yh), (xh, yh))):
             CX, CY = np.meshgrid(cx, cy, indexing="ij")
@@ -240,6 +254,11 @@ class MacLayout:
         uses only the two faces on each side of the node: a unidirectional shear
         ``v = (0, v_y(x))`` gives exactly the channel's face differences (THEORY.md §3).
         """
+        return self._strain_operator
+
+    @cached_property
+    def _strain_operator(self) -> sp.csr_matrix:
+        # built once per grid: the implicit step uses it every substep
         nnx, nny = self.nodes
         cells, count, interior = self.node_cells()
         rows, cols, vals = [], [], []
@@ -253,18 +272,9 @@ class MacLayout:
         K, L = np.meshgrid(np.arange(nnx), np.arange(nny), indexing="ij")
         base = (K * nny + L) * NODE_COMPONENTS
         # √2 D_xy = (∂_y u + ∂_x w)/√2 at interior nodes
-        s = 1.0 / np.sqrt(2.0)
-        yl = (L - 1) % self.ny if self.periodic[1] else L - 1
-        xl = (K - 1) % self.nx if self.periodic[0] else K - 1
-        inner = interior
-        r0 = base[inner]
-        Ki, Li, yli, xli = K[inner], L[inner], yl[inner], xl[inner]
-        Lh = Li % self.ny if self.periodic[1] else Li
-        Kh = Ki % self.nx if self.periodic[0] else Ki
-        add(r0, self._u_index[Ki, Lh], s / self.hy)
-        add(r0, self._u_index[Ki, yli], -s / self.hy)
-        add(r0, self._w_index[Kh, Li], s / self.hx)
-        add(r0, self._w_index[xli, Li], -s / self.hx)
+        nodes, terms = self._node_shear_terms(w_sign=1.0)
+        for c, v in terms:
+            add(nodes * NODE_COMPONENTS, c, v)
         # the diagonal parts of the cells around the node
         inv = np.where(count > 0, 1.0 / np.sqrt(np.maximum(count, 1)), 0.0)
         for c in range(4):
@@ -288,32 +298,42 @@ class MacLayout:
     def vorticity_operator(self) -> sp.csr_matrix:
         r"""``(nnx·nny × n_unknowns)``: ``√2 W_xy = (∂_y u − ∂_x w)/√2`` at interior nodes (0
         elsewhere), so that ``|G|² = |D|² + (√2 W_xy)²`` at a node (THEORY.md §6)."""
+        return self._vorticity_operator
+
+    @cached_property
+    def _vorticity_operator(self) -> sp.csr_matrix:
+        # built once per grid: the implicit step uses it every substep
         nnx, nny = self.nodes
-        _, _, interior = self.node_cells()
-        K, L = np.meshgrid(np.arange(nnx), np.arange(nny), indexing="ij")
-        s = 1.0 / np.sqrt(2.0)
-        yl = (L - 1) % self.ny if self.periodic[1] else L - 1
-        xl = (K - 1) % self.nx if self.periodic[0] else K - 1
-        r = (K * nny + L)[interior]
-        Ki, Li, yli, xli = K[interior], L[interior], yl[interior], xl[interior]
-        Lh = Li % self.ny if self.periodic[1] else Li
-        Kh = Ki % self.nx if self.periodic[0] else Ki
-        parts = [
-            (self._u_index[Ki, Lh], s / self.hy),
-            (self._u_index[Ki, yli], -s / self.hy),
-            (self._w_index[Kh, Li], -s / self.hx),
-            (self._w_index[xli, Li], s / self.hx),
-        ]
+        nodes, terms = self._node_shear_terms(w_sign=-1.0)
         rows, cols, vals = [], [], []
-        for c, v in parts:
+        for c, v in terms:
             ok = c >= 0
-            rows.append(r[ok])
+            rows.append(nodes[ok])
             cols.append(c[ok])
             vals.append(np.full(int(ok.sum()), v))
         return sp.csr_matrix(
             (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
             shape=(nnx * nny, self.n_unknowns),
         )
+
+    def _node_shear_terms(self, w_sign: float) -> tuple[np.ndarray, list]:
+        """The interior nodes (flat index) and the four terms ``(unknown index, coefficient)``
+        of ``(∂_y u + w_sign ∂_x w)/√2`` there: compact differences of the two x-faces above
+        and below the node and of the two y-faces on its sides (index −1: a wall face)."""
+        nnx, nny = self.nodes
+        _, _, interior = self.node_cells()
+        K, L = np.meshgrid(np.arange(nnx), np.arange(nny), indexing="ij")
+        K, L = K[interior], L[interior]
+        xl, xh = self.face_cells_x()  # node k lies on the face line k
+        yl, yh = self.face_cells_y()
+        s = 1.0 / np.sqrt(2.0)
+        terms = [
+            (self._u_index[K, yh[L]], s / self.hy),
+            (self._u_index[K, yl[L]], -s / self.hy),
+            (self._w_index[xh[K], L], w_sign * s / self.hx),
+            (self._w_index[xl[K], L], -w_sign * s / self.hx),
+        ]
+        return K * nny + L, terms
 
     def wall_slip(self, side: str) -> tuple[sp.csr_matrix, np.ndarray]:
         """``(nwall × n_unknowns)`` selecting the tangential velocity next to a wall, and the

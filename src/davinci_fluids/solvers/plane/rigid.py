@@ -22,6 +22,14 @@ from davinci_fluids.analysis.plugs_plane import link_components
 from davinci_fluids.solvers.plane.mac import NODE_COMPONENTS, MacLayout
 
 
+def certified_strain_error(gap_abs: float, min_mass: float, h: float) -> float:
+    """The strain rate [s⁻¹] a certified solve can be wrong by: 4ε/h with ε = √(2 gap_abs / m)
+    the velocity error the gap bounds (½‖v − v*‖²_M ≤ gap_abs), m the smallest face mass and
+    h the smallest cell width."""
+    eps = np.sqrt(2.0 * max(gap_abs, 0.0) / min_mass)
+    return 4.0 * eps / h
+
+
 def rigid_links(layout: MacLayout, B, V, u: np.ndarray, w: np.ndarray,
                 tol: float) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
     """Boolean ``(nx, ny)`` arrays: the link from cell (i, j) to (i+1, j) (x) and to
@@ -129,4 +137,4 @@ def rigid_polish(layout: MacLayout, B, V, mass: np.ndarray, rotation: bool, tol:
     return polish
 
 
-__all__ = ["rigid_links", "rigid_polish"]
+__all__ = ["certified_strain_error", "rigid_links", "rigid_polish"]

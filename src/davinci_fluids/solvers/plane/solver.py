@@ -36,7 +36,7 @@ from davinci_fluids.model.profiles import as_profile
 from davinci_fluids.solvers.base import Certificate, Term
 from davinci_fluids.solvers.plane.implicit import WallSpec, implicit_step
 from davinci_fluids.solvers.plane.mac import MacLayout
-from davinci_fluids.solvers.plane.rigid import rigid_links
+from davinci_fluids.solvers.plane.rigid import certified_strain_error, rigid_links
 from davinci_fluids.solvers.plane.transport import advect_momentum, advective_rate
 
 #: budget totals a step reports (each a Term with location "total")
@@ -176,11 +176,8 @@ class PlaneSolver:
 
     # --- energies -------------------------------------------------------------------------
     def face_masses(self, rho: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Dual-cell masses of the x- and y-faces [kg m⁻¹]."""
-        fx, fy = self.layout.face_average(rho)
-        floor = self.density_floor
-        A = self.layout.area
-        return np.maximum(fx, floor) * A, np.maximum(fy, floor) * A
+        """Dual-cell masses of the x- and y-faces [kg m⁻¹] (with the density floor)."""
+        return self.layout.face_masses(rho, self.density_floor)
 
     @property
     def density_floor(self) -> float:
@@ -191,14 +188,20 @@ class PlaneSolver:
     def energies(self, state: State) -> dict[str, float]:
         """Kinetic, stored (∫ρe) and potential (∫ρφ) energy [J m⁻¹], mass [kg m⁻¹] and
         momentum [kg s⁻¹] of a state (face velocities, dual-cell masses)."""
-        rho, u, w = state["density"], state["face_velocity_x"], state["face_velocity_y"]
+        return self._energies(state["density"], state["face_velocity_x"], state["face_velocity_y"])
+
+    def _kinetic_energy(self, rho: np.ndarray, u: np.ndarray, w: np.ndarray) -> float:
+        mx, my = self.face_masses(rho)
+        return 0.5 * float(np.sum(mx * u * u) + np.sum(my * w * w))
+
+    def _energies(self, rho: np.ndarray, u: np.ndarray, w: np.ndarray) -> dict[str, float]:
         mx, my = self.face_masses(rho)
         A = self.layout.area
         return {
             "mass": float(np.sum(rho) * A),
             "momentum_x": float(np.sum(mx * u)),
             "momentum_y": float(np.sum(my * w)),
-            "kinetic_energy": 0.5 * float(np.sum(mx * u * u) + np.sum(my * w * w)),
+            "kinetic_energy": self._kinetic_energy(rho, u, w),
             "stored_energy": float(np.sum(self.eos.energy_density(rho)) * A),
             "potential_energy": float(np.sum(rho * self.potential) * A),
         }
@@ -265,6 +268,7 @@ class PlaneSolver:
         faces_y = np.zeros((3, self.layout.nx, self.layout.nfy))
         done, substeps, smallest, failures = 0.0, 0, np.inf, 0
         last = None
+        before = self._energies(rho, u, w)
         while done < dt:
             remaining = dt - done
             rate = advective_rate(self.layout, u, w)
@@ -283,25 +287,24 @@ class PlaneSolver:
                     f"the substep from t = {t + done:.6g} failed {self.max_retries + 1} times down "
                     f"to dt = {h * 2:.3g}: {why}"
                 )
-            before = self.energies(self._state(rho, u, w))
-            mid = self.energies(self._state(rho, res.u, res.w))
-            mid_density = self.energies(self._state(res.density, res.u, res.w))
             un, wn, wall_transport = advect_momentum(
                 self.layout, res.u, res.w, rho, res.density, *res.face_flux_density, h,
                 self.density_floor,
             )  # fmt: skip
-            after = self.energies(self._state(res.density, un, wn))
+            after = self._energies(res.density, un, wn)
             # energy identity of the substep (docs/plane.md, "Budgets")
             body_work = 0.0
             if impulse is not None:
                 body_work = float(np.sum(impulse[0] * res.u) + np.sum(impulse[1] * res.w))
                 totals["impulse_body_force_x"] += float(impulse[0].sum())
                 totals["impulse_body_force_y"] += float(impulse[1].sum())
+            # E before the substep, after its implicit step (old inertia, new density) and
+            # after its transport
             e0 = before["kinetic_energy"] + before["stored_energy"] + before["potential_energy"]
             e1 = (
-                mid["kinetic_energy"]
-                + mid_density["stored_energy"]
-                + mid_density["potential_energy"]
+                self._kinetic_energy(rho, res.u, res.w)
+                + after["stored_energy"]
+                + after["potential_energy"]
             )
             e2 = after["kinetic_energy"] + after["stored_energy"] + after["potential_energy"]
             implicit_loss = e0 - e1 + body_work + res.wall_work - res.friction_dissipation
@@ -325,7 +328,7 @@ class PlaneSolver:
                 failures += int(res.residual > max(100 * self.tolerance, 1e-10))
             self._dual = res.dual
             self._closure = res.closure_coefficient
-            rho, u, w = res.density, un, wn
+            rho, u, w, before = res.density, un, wn, after
             done = dt if h == remaining else done + h  # the last substep lands on dt exactly
             substeps += 1
             smallest = min(smallest, h)
@@ -386,8 +389,8 @@ class PlaneSolver:
         if res.polished:
             return floor
         mx, my = self.face_masses(res.density)
-        eps = np.sqrt(2.0 * max(res.gap_abs, 0.0) / float(min(mx.min(), my.min())))
-        return floor + min(4.0 * eps / h, np.sqrt(self.tolerance) * vmax / h)
+        certified = certified_strain_error(res.gap_abs, float(min(mx.min(), my.min())), h)
+        return floor + min(certified, np.sqrt(self.tolerance) * vmax / h)
 
     def rigid_links(self, res) -> tuple[np.ndarray, np.ndarray]:
         """Rigid links of a step's result (:func:`~davinci_fluids.solvers.plane.rigid.rigid_links`),

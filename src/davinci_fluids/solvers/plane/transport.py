@@ -24,7 +24,15 @@ from __future__ import annotations
 
 import numpy as np
 
-from davinci_fluids.solvers.plane.mac import MacLayout
+from davinci_fluids.solvers.plane.mac import MacLayout, face_neighbours
+
+
+def _node_cells_along(cells: int, periodic: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """For each face line along an axis: its two neighbouring cells (clipped into the box) and
+    whether both exist (False on the walls of a walled axis)."""
+    lo, hi = face_neighbours(cells, periodic)
+    ok = (lo >= 0) & (hi < cells)
+    return np.clip(lo, 0, cells - 1), np.clip(hi, 0, cells - 1), ok
 
 
 def _advect_x_component(vel, mass_old, mass_new, flux_a, flux_b, periodic_a, periodic_b, dt,
@@ -33,7 +41,6 @@ def _advect_x_component(vel, mass_old, mass_new, flux_a, flux_b, periodic_a, per
     nfa, nb = vel.shape
     na = flux_b.shape[0]  # cells along a
     momentum = mass_old * vel
-    lost_to_walls = 0.0
     # dual faces at cell centres (along a): between face i and face i+1
     i = np.arange(na)
     hi = (i + 1) % nfa if periodic_a else i + 1
@@ -44,22 +51,9 @@ def _advect_x_component(vel, mass_old, mass_new, flux_a, flux_b, periodic_a, per
     np.add.at(change, i, -transfer)
     np.add.at(change, hi, transfer)
     # dual faces at nodes (along b): between face (k, l−1) and (k, l)
-    nfb = flux_b.shape[1]
-    k = np.arange(nfa)
-    if periodic_a:
-        cl, ch = (k - 1) % na, k % na
-        ok_k = np.ones(nfa, dtype=bool)
-    else:
-        cl, ch = np.clip(k - 1, 0, na - 1), np.clip(k, 0, na - 1)
-        ok_k = (k >= 1) & (k <= na - 1)
+    cl, ch, ok_k = _node_cells_along(na, periodic_a)
     phib = 0.5 * (flux_b[cl] + flux_b[ch])  # (nfa, nfb): at node (k, l)
-    ll = np.arange(nfb)
-    if periodic_b:
-        lo, lh = (ll - 1) % nb, ll % nb
-        ok_l = np.ones(nfb, dtype=bool)
-    else:
-        lo, lh = np.clip(ll - 1, 0, nb - 1), np.clip(ll, 0, nb - 1)
-        ok_l = (ll >= 1) & (ll <= nb - 1)
+    lo, lh, ok_l = _node_cells_along(nb, periodic_b)
     ok = ok_k[:, None] & ok_l[None, :]
     upb = np.where(phib > 0, vel[:, lo], vel[:, lh])
     transfer_b = np.where(ok, dt * phib * upb, 0.0)
@@ -82,19 +76,17 @@ def advect_momentum(layout: MacLayout, u: np.ndarray, w: np.ndarray, rho_old: np
     densities before and after the implicit step, ``rhat_*`` its face densities, so that the
     mass fluxes are ``ρ̂ u hy`` and ``ρ̂ w hx``.
     """
-    A = layout.area
     fx_flux = rhat_x * u * layout.hy  # (nfx, ny)
     fy_flux = rhat_y * w * layout.hx  # (nx, nfy)
-    mo_x, mo_y = layout.face_average(rho_old)
-    mn_x, mn_y = layout.face_average(rho_new)
-    floor = density_floor
+    mo_x, mo_y = layout.face_masses(rho_old, density_floor)
+    mn_x, mn_y = layout.face_masses(rho_new, density_floor)
     un, lost_u = _advect_x_component(
-        u, np.maximum(mo_x, floor) * A, np.maximum(mn_x, floor) * A, fx_flux, fy_flux,
-        layout.periodic[0], layout.periodic[1], dt, layout.free_u,
+        u, mo_x, mn_x, fx_flux, fy_flux, layout.periodic[0], layout.periodic[1], dt,
+        layout.free_u,
     )  # fmt: skip
     wt, lost_w = _advect_x_component(
-        w.T, np.maximum(mo_y, floor).T * A, np.maximum(mn_y, floor).T * A, fy_flux.T,
-        fx_flux.T, layout.periodic[1], layout.periodic[0], dt, layout.free_w.T,
+        w.T, mo_y.T, mn_y.T, fy_flux.T, fx_flux.T, layout.periodic[1], layout.periodic[0], dt,
+        layout.free_w.T,
     )  # fmt: skip
     return un, wt.T, np.array([lost_u, lost_w])
 
