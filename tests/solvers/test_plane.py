@@ -1,6 +1,8 @@
 """The plane: exact properties of the discretisation and of the implicit step, reduction to
 the channel, invariances, budgets, compaction and plug forces (docs/plane.md)."""
 
+import functools
+
 import numpy as np
 import pytest
 from plane_helpers import LOG_P1, plane_solver, run_plane, total_energy
@@ -153,8 +155,10 @@ def test_unidirectional_flow_reproduces_the_channel(closure):
 
 
 # --- budgets --------------------------------------------------------------------------------
-def _maximum_flow(closure="strain_rate", cells=16, **kw):
-    solver = plane_solver((cells, cells), closure=closure, friction=0.3, **kw)
+@functools.cache
+def _maximum_flow(closure="strain_rate", cells=16):
+    """The bump at 16², run once per closure and shared by the tests that read it."""
+    solver = plane_solver((cells, cells), closure=closure, friction=0.3)
     return run_plane(solver, BUMP,
                      t_end=0.04, dt=0.01, snapshots=5)  # fmt: skip
 
@@ -186,7 +190,12 @@ def test_the_two_closures_differ_off_unidirectional_flows():
     b = _maximum_flow("paper")
     diff = np.abs(a.velocity_y.values[-1] - b.velocity_y.values[-1]).max()
     assert diff > 1e-4  # they are different laws where the flow is not a simple shear
-    assert int(b.step_outer_failures.values.sum()) >= 0
+    # every paper step reports its outer residual, and a step counts a failure exactly when
+    # that residual (the largest over its substeps) is above 100 × tolerance
+    residual = b.step_residual.values
+    assert np.all(np.isfinite(residual)) and np.all(np.isnan(a.step_residual.values))
+    failed = b.step_outer_failures.values > 0
+    np.testing.assert_array_equal(failed, residual > 100 * 1e-6)
 
 
 def test_gravity_along_a_periodic_axis_drives_the_flow():

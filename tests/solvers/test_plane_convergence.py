@@ -8,15 +8,7 @@ from plane_helpers import plane_solver, run_plane
 pytestmark = [pytest.mark.convergence, pytest.mark.slow]
 
 
-PAPER_CAPACITY = pytest.mark.xfail(
-    strict=True,
-    reason="the printed closure's capacity at grad v = 0 is sqrt(2) gamma p, above the sheared "
-    "plane's gamma p, so each edge cell is held in the plug: 136 cells against 134 (1.6 %) at "
-    "400 cells (issue 10 note; docs/plane.md)",
-)
-
-
-@pytest.mark.parametrize("closure", ["strain_rate", pytest.param("paper", marks=PAPER_CAPACITY)])
+@pytest.mark.parametrize("closure", ["strain_rate", "paper"])
 def test_plane_reduction_plug_law(closure):
     """v₀ = U − α(x/x₀)², periodic in y: the centre plug's width 2l with l³ = 3γσx₀²t/(2ρα)
     (THEORY.md §4.2, σ = P(1) = 1) within 1% at 400 cells across."""
@@ -59,3 +51,46 @@ def test_galilean_invariance_to_grid_accuracy():
     assert e32 < e16
     order = np.log2(e16 / e32)
     assert order > 0.5, (e16, e32, order)
+
+
+def _plateau_plug_accelerations(tolerance):
+    """A disc of radius 0.2 at rest inside a flow v = (0, φ), φ = −min(1, 10(r − 0.2)) outside
+    it (not unidirectional: φ varies along x and y, and the flank compresses material against
+    the disc, which makes v_x).  The
+    disc stays one plug of fixed cells while the flank drags it, and it barely moves (|V| < 0.1,
+    a fiftieth of a cell per step), so no cell joins or leaves it and no momentum is carried
+    through its edge.  Returns (measured, predicted) accelerations over the steps whose
+    membership did not change (y; x vanishes by symmetry)."""
+    r = "sqrt((x-0.5)**2+(y-0.5)**2)"
+    phi = f"-where({r} < 0.2, 0.0, where({r} > 0.3, 1.0, 10*({r}-0.2)))"
+    solver = plane_solver((20, 20), friction=0.4, tolerance=tolerance)
+    dt = 0.005
+    ds = run_plane(solver, ["0", phi], t_end=3 * dt, dt=dt, snapshots=4)
+    t, ids = ds.plug_time.values, ds.plug_plug_id.values
+    centre = np.hypot(ds.plug_centroid_x.values - 0.5, ds.plug_centroid_y.values - 0.5) < 0.05
+    rows = np.flatnonzero(centre)
+    assert np.unique(ids[rows]).size == 1 and rows.size == 3  # one plug, at every step
+    cells = [ds.plug_id.values[int(np.argmin(np.abs(ds.time.values - t[k])))] == ids[k]
+             for k in rows]  # fmt: skip
+    measured, predicted = [], []
+    for a, b, ca, cb in zip(rows[:-1], rows[1:], cells[:-1], cells[1:], strict=True):
+        assert np.array_equal(ca, cb) and ca.sum() >= 4  # the same cells: fixed membership
+        assert abs(ds.plug_acceleration_x.values[b]) < 1e-9
+        v = ds.plug_velocity_y.values
+        measured.append((v[b] - v[a]) / (t[b] - t[a]))
+        predicted.append(ds.plug_acceleration_y.values[b])
+    return np.array(measured), np.array(predicted)
+
+
+def test_plug_acceleration_equals_its_forces_to_the_solver_precision():
+    """(Accel) from the boundary forces against dV/dt of a plug of fixed membership: they
+    agree to ~1e-4 relative at tolerance 1e-8 and the mismatch falls about tenfold with the
+    tolerance (the mismatch is the solver's, not the model's).  With a growing plug the two
+    differ by the momentum of the cells that join it (test_plane.py)."""
+    err = {}
+    for tol in (1e-8, 1e-9):
+        measured, predicted = _plateau_plug_accelerations(tol)
+        assert np.all(np.abs(predicted) > 1.0)  # a real acceleration
+        err[tol] = float(np.max(np.abs(measured / predicted - 1)))
+    assert err[1e-8] < 1e-3
+    assert err[1e-9] < err[1e-8] / 3, err

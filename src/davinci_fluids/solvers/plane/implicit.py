@@ -19,7 +19,8 @@ the new face velocities v minimise (docs/plane.md, "The implicit step")
   weights ``κ_n = √2 γ p_n hx hy (n/4)`` with ``p_n`` the mean normal stress of the cells
   around the node (P(ρ^n) plus the isotropic part of σ⁰), lagged;
 - ``c_n``: 1 for ``closure = "strain_rate"`` (τ = √2γp D/|D|, THEORY.md §6); for
-  ``closure = "paper"``, ``√2|D|/|G|`` of the previous outer iterate (√2 where G = 0), so
+  ``closure = "paper"``, ``√2|D|/|G|`` of the previous outer iterate (where G = 0,
+  the value just outside the plug: :func:`_paper_coefficient`), so
   that ``c √2 γ p D/|D| = 2γp D/|G|`` at the fixed point (THEORY.md §6);
 - walls: Coulomb traction ``γ_w σ_nn`` against the slip ``v_t − V_w`` of the tangential
   velocity next to a frictional wall (``σ_nn = P + σ⁰_nn`` of the wall cells).
@@ -270,7 +271,8 @@ def implicit_step(
     polish = rigid_polish(layout, B, Vop, mass, rotation=closure == "strain_rate",
                           tol=float(np.sqrt(tol)) / min(layout.hx, layout.hy))  # fmt: skip
     if closure == "paper":
-        coef = np.full(layout.nodes, np.sqrt(2.0)) if closure0 is None else closure0.copy()
+        # the first iterate is the strain-rate problem (c = 1), unless warm-started
+        coef = np.ones(layout.nodes) if closure0 is None else closure0.copy()
     else:
         coef = np.ones(layout.nodes)
     res, e_ref = solve(coef, dual0)
@@ -283,7 +285,9 @@ def implicit_step(
             outer += 1
             h = min(layout.hx, layout.hy)
             tol_g = certified_strain_error(res.gap_abs, float(mass.min()), h)
-            coef = _paper_coefficient(B, Vop, res.u, layout, tol_g=tol_g)
+            # averaged (Krasnosel'skii–Mann) update: the same fixed points, and it breaks the
+            # cycles of plug nodes switching on and off that the plain update falls into
+            coef = 0.5 * (coef + _paper_coefficient(B, Vop, res.u, layout, tol_g=tol_g))
             res, e_ref = solve(coef, res.dual)
             iterations += res.iterations
             norm = max(float(np.sqrt(np.sum(mass * res.u**2))),
@@ -336,13 +340,39 @@ def implicit_step(
 
 
 def _paper_coefficient(B, Vop, v: np.ndarray, layout: MacLayout, tol_g: float) -> np.ndarray:
-    r"""``c = √2 |D|/|G|`` per node from the iterate ``v`` (√2 where |G| ≤ tol_g: the
-    set-valued capacity of the paper's closure at ∇v = 0, |2 sym T| ≤ 2)."""
+    r"""``c = √2 |D|/|G|`` per node from the iterate ``v``; where ``|G| ≤ tol_g``, the value
+    of the nearest node where G does not vanish.
+
+    Where G = ∇v ≠ 0, ``c √2 γp D/|D| = 2γp D/|G|`` is the printed closure, and
+    ``c ∈ [1, √2]`` (1 for a pure shear, √2 for a pure strain).  Where G = 0 the printed
+    closure is set-valued: any ``τ = 2γp sym T`` with ``|T| ≤ 1``, so ``|τ| ≤ 2γp``.  Every
+    ``c ∈ [0, √2]`` there gives a fixed point that solves the printed closure (the node's
+    stress ``|τ| ≤ c √2 γp`` lies in that set), so the iteration must select one.  We take the
+    coefficient of the flow just outside the plug, since the stress is continuous at a plug's
+    edge: a plug in a shear then carries the shear stress γp at its edge, as in the channel.
+    (``c = √2``, the largest capacity, lets each edge cell hold up to ``√2 γp`` and widens a
+    plug by a cell per edge: 1.6 % at 400 cells; docs/plane.md "The two friction closures".)
+    Where G vanishes at every node, ``c = 1``."""
+    from scipy.ndimage import distance_transform_edt
+
     groups = (B @ v).reshape(*layout.nodes, NODE_COMPONENTS)
     d = np.linalg.norm(groups, axis=2)
     wv = np.abs(Vop @ v).reshape(layout.nodes)
     g = np.sqrt(d * d + wv * wv)
-    return np.where(g > tol_g, np.sqrt(2.0) * d / np.where(g > 0, g, 1.0), np.sqrt(2.0))
+    moving = g > tol_g
+    if not moving.any():
+        return np.ones(layout.nodes)
+    coef = np.sqrt(2.0) * d / np.where(moving, g, 1.0)
+    if moving.all():
+        return coef
+    # nearest moving node, across the seam of a periodic axis (tile it three times)
+    reps = tuple(3 if p else 1 for p in layout.periodic)
+    tiled = np.tile(~moving, reps)
+    _, (ix, iy) = distance_transform_edt(tiled, return_indices=True)
+    sl = tuple(slice(n, 2 * n) if p else slice(None)
+               for n, p in zip(layout.nodes, layout.periodic, strict=True))  # fmt: skip
+    nearest = np.tile(coef, reps)[ix, iy][sl]
+    return np.where(moving, coef, nearest)
 
 
 __all__ = ["SIDES", "ImplicitResult", "WallSpec", "implicit_step", "minmod",
