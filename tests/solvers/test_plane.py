@@ -112,7 +112,7 @@ def test_a_rigidly_rotating_core_does_no_friction_work(closure):
     res = _last(solver, state)
     lay = solver.layout
     v = lay.join(res.u, res.w)
-    groups = np.linalg.norm((solver._B @ v).reshape(*lay.nodes, NODE_COMPONENTS), axis=2)
+    groups = np.linalg.norm(lay.node_strain(v), axis=2)
     xn = np.arange(lay.nodes[0]) * lay.hx
     yn = np.arange(lay.nodes[1]) * lay.hy
     core = ((xn[:, None] - 0.5) ** 2 + (yn[None, :] - 0.5) ** 2) < 0.13**2

@@ -44,13 +44,6 @@ SERIES = {
     "stored_energy": ("J m-1", "stored energy ∫ρe(ρ) dA"),
     "potential_energy": ("J m-1", "potential energy ∫ρ(−g·x) dA"),
 }
-#: cumulative series (sums of the steps' totals)
-CUMULATIVE = (
-    "friction_dissipation", "numerical_dissipation", "work_walls", "work_body_force",
-    "impulse_pressure_x", "impulse_pressure_y", "impulse_gravity_x", "impulse_gravity_y",
-    "impulse_body_force_x", "impulse_body_force_y", "impulse_friction_x", "impulse_friction_y",
-    "impulse_walls_x", "impulse_walls_y",
-)  # fmt: skip
 #: per-step log: name -> (term, units, long name)
 STEP_LOG = {
     "step_residual": ("", "1", "outer residual of the paper closure's iteration (NaN: strain_rate)"),
@@ -103,13 +96,14 @@ class PlaneTracker(Tracker):
     name = "plane"
 
     def initialize(self, sim, state) -> PlaneRecord:
-        record = PlaneRecord(totals=dict.fromkeys(CUMULATIVE, 0.0))
+        # cumulative series: sums of the totals the stepper reports every step
+        record = PlaneRecord(totals=dict.fromkeys(sim.solver.budget_terms, 0.0))
         record.samples.append({**sim.solver.energies(state.velocity), **record.totals})
         return record
 
     def handle(self, sim, state, step, record: PlaneRecord) -> None:
         terms = step.report.terms
-        for name in CUMULATIVE:
+        for name in record.totals:
             record.totals[name] += float(terms[name].values)
         cert = step.report.certificate
         record.steps.append([
@@ -126,10 +120,7 @@ class PlaneTracker(Tracker):
         for name, (units, long_name) in SERIES.items():
             out.variables[name] = ("time", np.array([s[name] for s in record.samples]),
                                    {"units": units, "long_name": long_name})  # fmt: skip
-        from davinci_fluids.solvers.plane.solver import BUDGET_TERMS
-
-        for name in CUMULATIVE:
-            units, long_name = BUDGET_TERMS[name]
+        for name, (units, long_name) in solver.budget_terms.items():
             out.variables[name] = ("time", np.array([s[name] for s in record.samples]),
                                    {"units": units, "long_name": f"cumulative {long_name.replace(' in the step', '').replace(' of the step', '')}"})  # fmt: skip
         log = np.array(record.steps, dtype=float).reshape(-1, len(STEP_LOG))

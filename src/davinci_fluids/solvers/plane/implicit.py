@@ -40,6 +40,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
+from scipy.ndimage import distance_transform_edt
 
 from davinci_fluids.prox.operators import GroupNorm, WallTerm
 from davinci_fluids.prox.primal_dual import solve_certified
@@ -205,6 +206,7 @@ def implicit_step(
     rhat_x, rhat_y = upwind_face_density(layout, rho, u, w, order)
     Dmat = layout.divergence_matrix(rhat_x, rhat_y) * dt
     B = layout.strain_operator()
+    h_min = min(layout.hx, layout.hy)
     pressure = eos.pressure(rho)
     # the mean normal stress; a tensile mean stress (a negative σ⁰ trace beyond P) carries no
     # Coulomb friction: the strength is clipped at 0, as at the walls
@@ -258,18 +260,17 @@ def implicit_step(
         if wall_rows:
             v_ref = max(v_ref, float(np.max(np.abs(Wval), initial=0.0)))
         e_ref = 0.5 * float(np.sum(mass * (np.abs(data) + g_speed) ** 2))
-        e_ref += v_ref / min(layout.hx, layout.hy) * float(np.sum(kappa * coef))
+        e_ref += v_ref / h_min * float(np.sum(kappa * coef))
         if wall_rows:
             e_ref += v_ref * float(np.sum(Wcoef))
         result = solve_certified(mass, data, ops, fns_k, tol=tol, max_iter=max_iter, dual0=q0,
                                  rescale=False, atol=tol * e_ref, polish=polish)  # fmt: skip
         return result, e_ref
 
-    Vop = layout.vorticity_operator() if closure == "paper" else None
     # candidates whose near-rigid regions are made exactly rigid (kept only if certified
     # better): links below √tol · max|v| / h are candidate plug links
-    polish = rigid_polish(layout, B, Vop, mass, rotation=closure == "strain_rate",
-                          tol=float(np.sqrt(tol)) / min(layout.hx, layout.hy))  # fmt: skip
+    polish = rigid_polish(layout, mass, rotation=closure == "strain_rate",
+                          tol=float(np.sqrt(tol)) / h_min)  # fmt: skip
     if closure == "paper":
         # the first iterate is the strain-rate problem (c = 1), unless warm-started
         coef = np.ones(layout.nodes) if closure0 is None else closure0.copy()
@@ -283,11 +284,10 @@ def implicit_step(
         v_prev = res.u
         for _ in range(max_outer):
             outer += 1
-            h = min(layout.hx, layout.hy)
-            tol_g = certified_strain_error(res.gap_abs, float(mass.min()), h)
+            tol_g = certified_strain_error(res.gap_abs, float(mass.min()), h_min)
             # averaged (Krasnosel'skii–Mann) update: the same fixed points, and it breaks the
             # cycles of plug nodes switching on and off that the plain update falls into
-            coef = 0.5 * (coef + _paper_coefficient(B, Vop, res.u, layout, tol_g=tol_g))
+            coef = 0.5 * (coef + _paper_coefficient(layout, res.u, tol_g=tol_g))
             res, e_ref = solve(coef, res.dual)
             iterations += res.iterations
             norm = max(float(np.sqrt(np.sum(mass * res.u**2))),
@@ -312,11 +312,7 @@ def implicit_step(
     imp_p = imp_p_total - imp_g
     imp_f = -(ops[1].adjoint(q_f))
     imp_w = -(ops[2].adjoint(q_w)) if wall_rows else np.zeros_like(v)
-    fric = float(
-        np.sum(
-            (kappa * coef).ravel() * np.linalg.norm((B @ v).reshape(-1, NODE_COMPONENTS), axis=1)
-        )
-    )
+    fric = float(np.sum(kappa * coef * np.linalg.norm(layout.node_strain(v), axis=2)))
     wall_work = 0.0
     if wall_rows:
         slip = Wmat @ v - Wval
@@ -339,7 +335,7 @@ def implicit_step(
     )  # fmt: skip
 
 
-def _paper_coefficient(B, Vop, v: np.ndarray, layout: MacLayout, tol_g: float) -> np.ndarray:
+def _paper_coefficient(layout: MacLayout, v: np.ndarray, tol_g: float) -> np.ndarray:
     r"""``c = √2 |D|/|G|`` per node from the iterate ``v``; where ``|G| ≤ tol_g``, the value
     of the nearest node where G does not vanish.
 
@@ -353,11 +349,8 @@ def _paper_coefficient(B, Vop, v: np.ndarray, layout: MacLayout, tol_g: float) -
     (``c = √2``, the largest capacity, lets each edge cell hold up to ``√2 γp`` and widens a
     plug by a cell per edge: 1.6 % at 400 cells; docs/plane.md "The two friction closures".)
     Where G vanishes at every node, ``c = 1``."""
-    from scipy.ndimage import distance_transform_edt
-
-    groups = (B @ v).reshape(*layout.nodes, NODE_COMPONENTS)
-    d = np.linalg.norm(groups, axis=2)
-    wv = np.abs(Vop @ v).reshape(layout.nodes)
+    d = np.linalg.norm(layout.node_strain(v), axis=2)
+    wv = np.abs(layout.node_vorticity(v))
     g = np.sqrt(d * d + wv * wv)
     moving = g > tol_g
     if not moving.any():

@@ -295,6 +295,15 @@ class MacLayout:
             shape=(nnx * nny * NODE_COMPONENTS, self.n_unknowns),
         )
 
+    def node_strain(self, v: np.ndarray) -> np.ndarray:
+        """The node groups of :meth:`strain_operator` applied to ``v``, shape
+        ``(nnx, nny, 9)``; their norms are the node strain rates |D| [s⁻¹]."""
+        return (self.strain_operator() @ v).reshape(*self.nodes, NODE_COMPONENTS)
+
+    def node_vorticity(self, v: np.ndarray) -> np.ndarray:
+        """:meth:`vorticity_operator` applied to ``v``, shape ``(nnx, nny)`` [s⁻¹]."""
+        return (self.vorticity_operator() @ v).reshape(self.nodes)
+
     def vorticity_operator(self) -> sp.csr_matrix:
         r"""``(nnx·nny × n_unknowns)``: ``√2 W_xy = (∂_y u − ∂_x w)/√2`` at interior nodes (0
         elsewhere), so that ``|G|² = |D|² + (√2 W_xy)²`` at a node (THEORY.md §6)."""

@@ -19,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 
 from davinci_fluids.analysis.plugs_plane import link_components
-from davinci_fluids.solvers.plane.mac import NODE_COMPONENTS, MacLayout
+from davinci_fluids.solvers.plane.mac import MacLayout
 
 
 def certified_strain_error(gap_abs: float, min_mass: float, h: float) -> float:
@@ -30,17 +30,17 @@ def certified_strain_error(gap_abs: float, min_mass: float, h: float) -> float:
     return 4.0 * eps / h
 
 
-def rigid_links(layout: MacLayout, B, V, u: np.ndarray, w: np.ndarray,
-                tol: float) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+def rigid_links(layout: MacLayout, u: np.ndarray, w: np.ndarray, tol: float,
+                vorticity: bool = False) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
     """Boolean ``(nx, ny)`` arrays: the link from cell (i, j) to (i+1, j) (x) and to
-    (i, j+1) (y) is rigid within the strain rate ``tol`` [s⁻¹] (module docstring); ``V`` is
-    the vorticity operator for the ``paper`` closure, or None."""
+    (i, j+1) (y) is rigid within the strain rate ``tol`` [s⁻¹] (module docstring); with
+    ``vorticity`` (the ``paper`` closure, whose plugs are ∇v = 0) the node vorticity must
+    vanish too."""
     lay = layout
     v = lay.join(u, w)
-    groups = (B @ v).reshape(*lay.nodes, NODE_COMPONENTS)
-    shear = np.abs(groups[..., 0])
-    if V is not None:
-        shear = np.hypot(shear, (V @ v).reshape(lay.nodes))
+    shear = np.abs(lay.node_strain(v)[..., 0])
+    if vorticity:
+        shear = np.hypot(shear, lay.node_vorticity(v))
     i = np.arange(lay.nx)
     j = np.arange(lay.ny)
     dxx = (u[lay.right_face(i)] - u[i]) / lay.hx
@@ -72,17 +72,18 @@ def _faces_of(layout: MacLayout, cells: np.ndarray) -> tuple[np.ndarray, np.ndar
     return fu & lay.free_u, fw & lay.free_w
 
 
-def rigid_polish(layout: MacLayout, B, V, mass: np.ndarray, rotation: bool, tol: float):
+def rigid_polish(layout: MacLayout, mass: np.ndarray, rotation: bool, tol: float):
     """The polish hook of the implicit step (module docstring): ``v ↦ candidate``.
 
     Parameters
     ----------
-    layout, B, V
-        The grid, its strain operator and (``paper``) its vorticity operator.
+    layout
+        The grid.
     mass
         Face masses of the unknown vector (the weights of the least-squares fit).
     rotation
-        Fit rotations too (``strain_rate``: its plugs are rigid motions).
+        Fit rotations too (``strain_rate``: its plugs are rigid motions); without them
+        (``paper``: its plugs are ∇v = 0) the links must also have no vorticity.
     tol
         Strain rate [s⁻¹] below which a link is taken as rigid for the candidate.
     """
@@ -94,7 +95,7 @@ def rigid_polish(layout: MacLayout, B, V, mass: np.ndarray, rotation: bool, tol:
     def polish(v: np.ndarray) -> np.ndarray:
         u, w = lay.split(v)
         vmax = float(np.max(np.abs(v), initial=0.0))
-        links = rigid_links(lay, B, V, u, w, tol * max(vmax, 1e-300))
+        links = rigid_links(lay, u, w, tol * max(vmax, 1e-300), vorticity=not rotation)
         labels = link_components(*links)
         uc, wc = u.copy(), w.copy()
         taken_u = np.zeros_like(uc, dtype=bool)

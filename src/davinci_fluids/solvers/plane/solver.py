@@ -100,6 +100,8 @@ class PlaneSolver:
     name = "plane"
     certified = True
     own_budgets = True
+    #: the budget totals of every step (its tracker accumulates exactly these)
+    budget_terms = BUDGET_TERMS
     diagnostics = ("plane",)
     fields = (
         FieldSpec("density", "kg m-3", "mass density"),
@@ -141,8 +143,6 @@ class PlaneSolver:
         self.eos = material.pressure
         self._dual: np.ndarray | None = None
         self._closure: np.ndarray | None = None
-        self._B = lay.strain_operator()
-        self._V = lay.vorticity_operator() if material.closure == "paper" else None
         for side in PLANE_SIDES:  # every wall velocity must evaluate
             walls[side].velocity_at(0.0)
 
@@ -395,8 +395,8 @@ class PlaneSolver:
     def rigid_links(self, res) -> tuple[np.ndarray, np.ndarray]:
         """Rigid links of a step's result (:func:`~davinci_fluids.solvers.plane.rigid.rigid_links`),
         as floats (1: rigid) for the snapshot record."""
-        lx, ly = rigid_links(self.layout, self._B, self._V, res.u, res.w,
-                             self.strain_tolerance(res))  # fmt: skip
+        lx, ly = rigid_links(self.layout, res.u, res.w, self.strain_tolerance(res),
+                             vorticity=self.material.closure == "paper")  # fmt: skip
         return lx.astype(float), ly.astype(float)
 
     # --- protocol -----------------------------------------------------------------------
