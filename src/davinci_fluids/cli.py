@@ -286,14 +286,34 @@ def _print_summary(ds, out: Path, elapsed: float) -> None:
         print(f"  mass drift {summary['mass_drift']:.2e}, {len(summary['plugs'])} plugs "
               "tracked (plugs.csv)")  # fmt: skip
     for p in summary["plugs"]:
-        if not _number(p.get("fit_prefactor")) or not _number(p.get("fit_exponent")):
-            continue  # no fit to show (written as null in summary.json)
-        line = f"  plug {p['plug_id']} ({p['kind']}): {p['size']} ~ {p['fit_prefactor']:.4g} t^{p['fit_exponent']:.4f}"
-        if _number(p.get("analytic_prefactor")) and _number(p.get("analytic_exponent")):
-            line += f"  (analytic {p['analytic_prefactor']:.4g} t^{p['analytic_exponent']:.4f})"
-        elif _number(p.get("analytic_exponent")):
-            line += f"  (analytic exponent {p['analytic_exponent']:.4f})"
-        print(line)
+        for line in growth_fit_lines(p):
+            print(line)
+
+
+def growth_fit_lines(p: dict) -> list[str]:
+    """The summary lines of one growth fit: the fit with its uncertainty and window, the law,
+    and the verdict (a warning line when the fit disagrees with the law)."""
+    if not _number(p.get("fit_prefactor")) or not _number(p.get("fit_exponent")):
+        return []  # no fit to show (written as null in summary.json)
+    t0, t1 = p["fit_time_range"]
+    fit = f"({p['fit_prefactor']:.4g} ± {p.get('fit_prefactor_error', float('nan')):.2g}) t^({p['fit_exponent']:.4f} ± {p.get('fit_exponent_error', float('nan')):.2g})"
+    lines = [f"  plug {p['plug_id']} ({p['kind']}): {p['size']} ~ {fit}, "
+             f"t in [{t0:.3g}, {t1:.3g}], {p['fit_points']} points, window ends at: "
+             f"{p.get('window_end', '?')}"]  # fmt: skip
+    status = p.get("law_status")
+    if _number(p.get("analytic_prefactor")) and _number(p.get("analytic_exponent")):
+        law = f"{p['analytic_prefactor']:.4g} t^{p['analytic_exponent']:.4f}"
+        if _number(p.get("prefactor_at_analytic_exponent")):
+            law += (f"; fitted at that exponent: {p['prefactor_at_analytic_exponent']:.4g}"
+                    f" ± {p['prefactor_at_analytic_exponent_error']:.2g}")  # fmt: skip
+        lines.append(f"    analytic {law}: {status}")
+    elif _number(p.get("analytic_exponent")):
+        lines.append(f"    analytic exponent {p['analytic_exponent']:.4f}: {status}")
+    else:
+        lines.append(f"    no analytic law: {p.get('law_note')}")
+    if status == "disagrees":
+        lines.append(f"    warning: the fit disagrees with the law: {p.get('law_note')}")
+    return lines
 
 
 def _number(value) -> bool:

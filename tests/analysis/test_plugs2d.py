@@ -186,7 +186,8 @@ def test_plug_table_geometry_mass_and_wall_contact():
     )
     assert c["touches_wall"] == 1 and d["touches_wall"] == 0
     assert np.isnan(d["friction_force"]) and np.isnan(d["acceleration"])  # t = 0
-    keys = ["time", "plug_id", "area", "equivalent_radius", "centroid_x", "centroid_y",
+    keys = ["time", "plug_id", "area", "equivalent_radius", "subcell_area",
+            "subcell_equivalent_radius", "subcell_perimeter", "centroid_x", "centroid_y",
             "bbox_x0", "bbox_x1", "bbox_y0", "bbox_y1", "cells", "velocity", "mass",
             "friction_force", "acceleration", "touches_wall"]  # fmt: skip
     assert list(d) == keys

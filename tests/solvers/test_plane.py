@@ -102,7 +102,12 @@ def _vortex_core(closure):
     return solver, state
 
 
-@pytest.mark.parametrize("closure", ["strain_rate", "paper"])
+# the paper closure costs ~10x (its lagged outer iteration): slow tier here, while the
+# channel reduction below keeps a quick paper check in the default run
+SLOW_PAPER = ["strain_rate", pytest.param("paper", marks=pytest.mark.slow)]
+
+
+@pytest.mark.parametrize("closure", SLOW_PAPER)
 def test_a_rigidly_rotating_core_does_no_friction_work(closure):
     """The implicit step (friction, pressure, walls) on a vortex whose core rotates rigidly:
     the friction dissipation density in the core is zero to the solver's precision while the
@@ -163,7 +168,7 @@ def _maximum_flow(closure="strain_rate", cells=16):
                      t_end=0.04, dt=0.01, snapshots=5)  # fmt: skip
 
 
-@pytest.mark.parametrize("closure", ["strain_rate", "paper"])
+@pytest.mark.parametrize("closure", SLOW_PAPER)
 def test_budgets_close_on_a_flow_that_is_not_unidirectional(closure):
     ds = _maximum_flow(closure)
     mass = ds.mass.values
@@ -186,8 +191,10 @@ def test_budgets_close_on_a_flow_that_is_not_unidirectional(closure):
 
 
 def test_the_two_closures_differ_off_unidirectional_flows():
-    a = _maximum_flow("strain_rate")
-    b = _maximum_flow("paper")
+    # 8² keeps the paper run quick in the default tier; its steps both miss and meet the
+    # outer target, so the failure count is checked both ways
+    a = _maximum_flow("strain_rate", cells=8)
+    b = _maximum_flow("paper", cells=8)
     diff = np.abs(a.velocity_y.values[-1] - b.velocity_y.values[-1]).max()
     assert diff > 1e-4  # they are different laws where the flow is not a simple shear
     # every paper step reports its outer residual, and a step counts a failure exactly when

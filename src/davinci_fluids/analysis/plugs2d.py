@@ -37,6 +37,7 @@ __all__ = [
     "plug_tolerance_2d",
     "psi_2d",
     "psi_area_rate",
+    "subcell_plug_fraction",
     "wall_cells_of",
 ]
 
@@ -423,7 +424,10 @@ def plug_table_2d(
     -------
     list of dict
         Sorted by ``plug_id``, with keys ``time`` [s], ``plug_id``, ``area`` [m²] (cells·dx·dy),
-        ``equivalent_radius`` √(area/π) [m], ``centroid_x``, ``centroid_y`` [m],
+        ``equivalent_radius`` √(area/π) [m], ``subcell_area`` [m²] and
+        ``subcell_equivalent_radius`` [m] (the area inside the level set of the outer field,
+        :func:`subcell_plug_fraction`), ``subcell_perimeter`` [m] (the isotropic total
+        variation of that fraction field), ``centroid_x``, ``centroid_y`` [m],
         ``bbox_x0``, ``bbox_x1``, ``bbox_y0``, ``bbox_y1`` [m] (cell-face extents; across a
         periodic edge x0 > x1), ``cells``, ``velocity`` [m s⁻¹] (the plug's value; the
         mass-weighted mean if its cells are not bitwise equal), ``mass`` [kg m⁻¹]
@@ -466,10 +470,21 @@ def plug_table_2d(
             accel = (f_imp + g_imp) / (step_dt * plug_mass)
         else:  # t = 0, or no impulses: no step has acted that we can account for
             friction = accel = float("nan")
+        cells_of_plug = np.zeros(u.shape, dtype=bool)
+        cells_of_plug[jj, ii] = True
+        fraction = subcell_plug_fraction(u, cells_of_plug, mask, dx, dy, periodic)
+        subcell_area = float(np.sum(fraction)) * dx * dy
+        # the perimeter of the sub-cell region: the isotropic total variation of its fraction
+        # field (central differences, the field changing from 1 to 0 over about a cell)
+        gy, gx = np.gradient(fraction, dy, dx)
+        subcell_perimeter = float(np.sum(np.hypot(gx, gy))) * dx * dy
         rows.append(
             dict(
                 time=float(time), plug_id=int(pid), area=area,
                 equivalent_radius=float(np.sqrt(area / np.pi)),
+                subcell_area=subcell_area,
+                subcell_equivalent_radius=float(np.sqrt(subcell_area / np.pi)),
+                subcell_perimeter=subcell_perimeter,
                 centroid_x=cx, centroid_y=cy, bbox_x0=bx0, bbox_x1=bx1, bbox_y0=by0,
                 bbox_y1=by1, cells=ncell, velocity=velocity, mass=plug_mass,
                 friction_force=friction, acceleration=accel,
@@ -709,7 +724,9 @@ def add_area_rates_2d(
     periodic: Periodic = (False, False),
     **psi_kwargs,
 ) -> None:
-    """Fill ``area_rate`` (tracked) and ``psi_area_rate`` ((PsiNormal)) in plug records.
+    """Fill ``area_rate`` (tracked) and ``psi_area_rate`` ((PsiNormal)) in plug records, and
+    from the sub-cell edge, where the records have it, ``subcell_area_rate`` and
+    ``subcell_normal_speed`` (the rate over the perimeter: the mean outward speed of the edge).
 
     For a plug seen at the neighbouring snapshots j−1 and j+1 (one-sided at the ends), the
     tracked rate is the centred difference of its area and the ψ rate is
@@ -735,19 +752,167 @@ def add_area_rates_2d(
     times = np.asarray(times, dtype=float)
     index = {float(t): j for j, t in enumerate(times)}
     area_at: list[dict[int, float]] = [dict() for _ in times]
+    subcell_at: list[dict[int, float]] = [dict() for _ in times]
     for rec in rows:
-        area_at[index[float(rec["time"])]][int(rec["plug_id"])] = float(rec["area"])
+        j = index[float(rec["time"])]
+        area_at[j][int(rec["plug_id"])] = float(rec["area"])
+        subcell_at[j][int(rec["plug_id"])] = float(rec.get("subcell_area", np.nan))
     nt = times.size
     for rec in rows:
         j, pid = index[float(rec["time"])], int(rec["plug_id"])
         rec["area_rate"] = rec["psi_area_rate"] = float("nan")
+        if "subcell_area" in rec:
+            rec["subcell_area_rate"] = rec["subcell_normal_speed"] = float("nan")
         lo, hi = max(j - 1, 0), min(j + 1, nt - 1)
         if lo == hi or pid not in area_at[lo] or pid not in area_at[hi]:
             continue
         span = float(times[hi] - times[lo])
         rec["area_rate"] = (area_at[hi][pid] - area_at[lo][pid]) / span
+        if "subcell_area" in rec:
+            rate = (subcell_at[hi][pid] - subcell_at[lo][pid]) / span
+            rec["subcell_area_rate"] = rate
+            if rec.get("subcell_perimeter", 0.0) > 0:
+                rec["subcell_normal_speed"] = rate / rec["subcell_perimeter"]
         rec["psi_area_rate"] = psi_area_rate(
             psi[lo], psi[hi], id_maps[lo], id_maps[hi], pid, span, dx, dy,
             u_before=velocity[lo], u_after=velocity[hi], mask=mask, periodic=periodic,
             **psi_kwargs,
         )  # fmt: skip
+
+
+#: sub-samples per cell side for the sub-cell plug area
+SUBCELL_SAMPLES = 8
+#: half-width (cells) of the window of outer cells fitted around each band cell
+SUBCELL_WINDOW = 4
+#: rings of cells around a plug left out of the fit (they carry the edge's defect)
+SUBCELL_SKIP = 2
+
+
+def subcell_plug_fraction(
+    u: np.ndarray,
+    plug: np.ndarray,
+    mask: np.ndarray,
+    dx: float,
+    dy: float,
+    periodic: Periodic = (False, False),
+) -> np.ndarray:
+    r"""The fraction of each cell inside a plug whose edge is the level set v = V of the
+    outer field, to better than a cell (issue 11).
+
+    A plug's cells are those that the solver fused; its true edge lies inside the cells
+    around them.  The cells straddling the edge are the least reliable ones: in them the
+    discrete solution carries a small velocity defect (measured 1e-6 at 128² in a free disc,
+    far below the solver's certified per-cell error at tolerance 1e-8), which decides whether
+    they are fused or not.  The outer field beyond them is accurate (1e-5 against the exact
+    outer solution of that disc), so the edge is taken from it, as the channel's sub-cell
+    edges are (:func:`~davinci_fluids.analysis.plugs.edge_position`): for every *band* cell
+    (a plug cell next to a non-plug cell inside the section, or such a non-plug cell), a
+    quadratic in (x, y) is fitted by least squares to the outer cells in a
+    (2·:data:`SUBCELL_WINDOW` + 1)² window around the nearest first-ring cell, leaving out
+    the plug and its first ring (the straddling cells); the fraction of the band cell is the
+    share of its :data:`SUBCELL_SAMPLES`² sub-points where that quadratic is on the plug's
+    side of V.  Plug cells away from the edge count 1, other cells 0; a band cell with too
+    few outer cells for a fit keeps its cell value (1 in the plug, 0 outside).
+
+    Parameters
+    ----------
+    u : (ny, nx) cell velocities [m s⁻¹].
+    plug : (ny, nx) bool, the plug's cells (bitwise uniform).
+    mask : (ny, nx) bool, cells inside the section.
+    dx, dy : cell sizes [m].
+    periodic : periodic in (x, y).
+
+    Returns
+    -------
+    (ny, nx) array of fractions in [0, 1] (0 outside the section).
+    """
+    u, mask = _check_shapes(u, mask)
+    plug = np.asarray(plug, dtype=bool) & mask
+    frac = plug.astype(float)
+    if not plug.any():
+        return frac
+    ny, nx = u.shape
+    value = float(u[plug][0])
+    near = _dilate(plug, periodic) & mask
+    ring = near & ~plug
+    if not ring.any():
+        return frac  # the plug fills its part of the section
+    edge_cells = plug & _dilate(ring, periodic)
+    skipped = near
+    for _ in range(SUBCELL_SKIP - 1):
+        skipped = _dilate(skipped, periodic) & mask
+    band = (skipped & ~plug) | edge_cells
+    outer = mask & ~skipped  # fitted cells: outside the plug and its first rings
+    offsets = (np.arange(SUBCELL_SAMPLES) + 0.5) / SUBCELL_SAMPLES - 0.5
+    sub_y, sub_x = np.meshgrid(offsets * dy, offsets * dx, indexing="ij")
+    w = SUBCELL_WINDOW
+    ring_j, ring_i = np.nonzero(ring)
+    fits: dict[tuple[int, int], np.ndarray | None] = {}
+    for j, i in zip(*np.nonzero(band), strict=True):
+        # the nearest first-ring cell (periodic distances where the section wraps)
+        dj, di = ring_j - j, ring_i - i
+        if periodic[1]:
+            dj = (dj + ny // 2) % ny - ny // 2
+        if periodic[0]:
+            di = (di + nx // 2) % nx - nx // 2
+        k = int(np.argmin((dj * dy) ** 2 + (di * dx) ** 2))
+        anchor = (int(ring_j[k]), int(ring_i[k]))
+        if anchor not in fits:
+            fits[anchor] = _outer_quadratic(u, outer, anchor, w, dx, dy, periodic)
+        coef = fits[anchor]
+        if coef is None:
+            continue
+        side = np.sign(value - u[anchor])  # +1: the plug is above its surroundings (a maximum)
+        if side == 0:
+            continue
+        ox = float(di[k] * -1) * dx  # the band cell's centre relative to the anchor
+        oy = float(dj[k] * -1) * dy
+        X, Y = sub_x + ox, sub_y + oy
+        fitted = coef[0] + coef[1] * X + coef[2] * Y + coef[3] * X * X + coef[4] * Y * Y
+        fitted = fitted + coef[5] * X * Y
+        frac[j, i] = float(np.mean(side * (fitted - value) >= 0.0))
+    return frac
+
+
+def _dilate(cells: np.ndarray, periodic: Periodic) -> np.ndarray:
+    """The cells and their 8 neighbours (wrapping along periodic axes)."""
+    out = cells.copy()
+    for sj in (-1, 0, 1):
+        for si in (-1, 0, 1):
+            if sj == si == 0:
+                continue
+            shifted = np.roll(np.roll(cells, sj, axis=0), si, axis=1)
+            if not periodic[1]:
+                if sj == 1:
+                    shifted[0, :] = False
+                elif sj == -1:
+                    shifted[-1, :] = False
+            if not periodic[0]:
+                if si == 1:
+                    shifted[:, 0] = False
+                elif si == -1:
+                    shifted[:, -1] = False
+            out |= shifted
+    return out
+
+
+def _outer_quadratic(u, outer, anchor, w, dx, dy, periodic) -> np.ndarray | None:
+    """Least-squares quadratic (1, x, y, x², y², xy) of the outer cells in the window around
+    ``anchor``, in coordinates relative to it; None with fewer than 10 cells."""
+    ny, nx = u.shape
+    j0, i0 = anchor
+    dj, di = np.mgrid[-w : w + 1, -w : w + 1]
+    jj, ii = j0 + dj, i0 + di
+    if periodic[1]:
+        jj = jj % ny
+    if periodic[0]:
+        ii = ii % nx
+    ok = (jj >= 0) & (jj < ny) & (ii >= 0) & (ii < nx)
+    jj, ii, dj, di = jj[ok], ii[ok], dj[ok], di[ok]
+    use = outer[jj, ii]
+    if np.count_nonzero(use) < 10:
+        return None
+    X, Y = di[use] * dx, dj[use] * dy
+    design = np.column_stack([np.ones(X.size), X, Y, X * X, Y * Y, X * Y])
+    coef, *_ = np.linalg.lstsq(design, u[jj[use], ii[use]], rcond=None)
+    return coef

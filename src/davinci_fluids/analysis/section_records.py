@@ -26,6 +26,9 @@ PLUG_COLUMNS_2D = {
     "plug_id": "1",
     "area": "m2",
     "equivalent_radius": "m",
+    "subcell_area": "m2",
+    "subcell_equivalent_radius": "m",
+    "subcell_perimeter": "m",
     "centroid_x": "m",
     "centroid_y": "m",
     "bbox_x0": "m",
@@ -40,6 +43,8 @@ PLUG_COLUMNS_2D = {
     "touches_wall": "1",
     "area_rate": "m2 s-1",
     "psi_area_rate": "m2 s-1",
+    "subcell_area_rate": "m2 s-1",
+    "subcell_normal_speed": "m s-1",
 }
 _INTEGER_COLUMNS = ("plug_id", "cells", "touches_wall")
 
@@ -123,4 +128,5 @@ def section_plug_variables(
 def plug_records(ds: xr.Dataset) -> list[dict[str, Any]]:
     """The plug table of a duct Dataset as a list of dicts."""
     n = ds.sizes.get("plug_record", 0)
-    return [{c: ds[f"plug_{c}"].values[i].item() for c in PLUG_COLUMNS_2D} for i in range(n)]
+    columns = [c for c in PLUG_COLUMNS_2D if f"plug_{c}" in ds]  # older files lack some
+    return [{c: ds[f"plug_{c}"].values[i].item() for c in columns} for i in range(n)]

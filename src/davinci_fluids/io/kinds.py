@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from davinci_fluids._version import __version__
-from davinci_fluids.analysis.growth import fit_growth, fit_growth_2d
+from davinci_fluids.analysis.growth import End, fit_growth, fit_growth_2d
 from davinci_fluids.analysis.section_records import plug_records
 from davinci_fluids.domains import Channel, Duct, Wall
 from davinci_fluids.domains.duct import load_mask
@@ -116,6 +116,22 @@ def _summary_events(ds) -> list:
     return [tuple(e) for e in json.loads(ds.attrs.get("events", "[]"))]
 
 
+def growth_ends(channel, material, t_end: float) -> tuple[End, End]:
+    """The two ends of a channel or pipe as the growth fits see them (type, γ_w σ, the wall
+    velocity at t = 0 and whether it is steady)."""
+
+    def end(wall, x: float) -> End:
+        if channel.periodic:
+            return End("periodic")
+        if not wall.has_friction:
+            return End("free")
+        v0, v1 = wall.velocity_at(0.0), wall.velocity_at(t_end)
+        capacity = wall.friction * float(material.normal_stress_at(np.array([x]))[0])
+        return End("frictional", capacity, v0, steady=v0 == v1 == wall.velocity_at(0.5 * t_end))
+
+    return end(channel.left, channel.a), end(channel.right, channel.b)
+
+
 def summarize_channel(ds, config: Config) -> dict[str, Any]:
     """summary.json of a channel or pipe run: growth fits with the analytic laws."""
     built = kind_of(config).build(config)
@@ -139,8 +155,8 @@ def summarize_channel(ds, config: Config) -> dict[str, Any]:
         initial=lambda x: v0(x=radial(x), r=radial(x)),
         traction=lambda x: material.traction_at(radial(x)),
         density=lambda x: material.density_at(radial(x)), domain=(channel.a, channel.b), dx=channel.dx,
-        periodic=channel.periodic,
-        free_ends=(not channel.left.has_friction, not channel.right.has_friction), axis=pipe,
+        ends=growth_ends(channel, material, config.run.t_end),
+        gravity=built.model["forcing"].gravity, axis=pipe,
     )  # fmt: skip
     return {
         "method": ds.attrs.get("method"),
@@ -209,10 +225,12 @@ def summarize_duct(ds, config: Config) -> dict[str, Any]:
     gaps = ds.step_gap.values
     v0 = as_profile(config.initial.resolved("duct"), ("x", "y"), "initial.velocity")
     extent = max(duct.x[1] - duct.x[0], duct.y[1] - duct.y[0])
+    coords = duct.grid.coordinates()
     fits = fit_growth_2d(
         plug_records(ds), events,
         initial=lambda x, y: v0(x=x, y=y), traction=material.traction_at,
-        density=material.density_at, cell_size=duct.dx, extent=extent,
+        density=material.density_at, mask=duct.mask, X=coords["x"], Y=coords["y"],
+        cell_size=duct.dx, extent=extent,
     )  # fmt: skip
     return {
         "method": "duct",

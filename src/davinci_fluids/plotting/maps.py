@@ -79,7 +79,9 @@ def plot_plug_growth_2d(
     fig, ax = _figure(ax, (6.5, 4.5))
     t_all = ds.plug_time.values
     pid_all = ds.plug_plug_id.values
-    r_all = ds.plug_equivalent_radius.values
+    # the radius the fits use: the sub-cell edge where the table has it
+    subcell = "plug_subcell_equivalent_radius" in ds
+    r_all = (ds.plug_subcell_equivalent_radius if subcell else ds.plug_equivalent_radius).values
     fitted = {int(f["plug_id"]): f for f in fits}
     others = (t_all > 0) & ~np.isin(pid_all, list(fitted))
     if others.any():
@@ -100,7 +102,7 @@ def plot_plug_growth_2d(
     if not (others.any() or fitted):
         ax.text(0.5, 0.5, "no plugs", transform=ax.transAxes, ha="center")
     ax.set_xlabel("t [s]")
-    ax.set_ylabel("equivalent radius sqrt(area/pi) [m]")
+    ax.set_ylabel("equivalent radius sqrt(area/pi) [m]" + (", sub-cell edge" if subcell else ""))
     ax.grid(True, which="both", alpha=0.3)
     if others.any() or fitted:
         ax.legend(fontsize=8, loc="best")

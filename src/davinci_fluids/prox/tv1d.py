@@ -219,3 +219,58 @@ def _merge_seam_plug(u: np.ndarray, m: np.ndarray, w: np.ndarray, h: np.ndarray)
     s_left = h[last_start] * np.sign(u[last_start] - u[last_start - 1])
     value = (np.sum(m[cells] * w[cells]) + s_right - s_left) / np.sum(m[cells])
     u[cells] = value
+
+
+def fuse_rounding_plugs(
+    u: np.ndarray, mass: np.ndarray, tol: float, *, periodic: bool = False
+) -> np.ndarray:
+    r"""Make each plug of a computed TV step exactly uniform: runs of cells whose neighbours
+    differ by at most ``tol`` take their mass-weighted mean.
+
+    Why: a plug that is at its Coulomb capacity on every face (a plug sliding against a wall
+    that drags it, or one about to stop) is a degenerate minimiser: the friction budget is
+    used up on every face, so the next step cannot flatten the rounding that the taut string's
+    sums left in it (``O(N ε |u|)`` per step).  That rounding is carried into the next step's
+    data and adds up, step after step, until it outgrows any fixed rounding bound and one plug
+    is read as many (issue 11: a channel of 800 cells left 37 "plugs" in one rigid region).
+    In exact arithmetic every face of such a run is a plug face, so replacing the run by its
+    mean restores the exact solution to rounding; the mean keeps the run's momentum
+    ``Σ m u``, and the change of each value is at most the run's spread, ``≤ tol`` times its
+    length.  A run whose total spread exceeds ``tol`` (a profile so flat that it drifts by
+    less than ``tol`` per face yet by more than ``tol`` overall) is not a plug and is left
+    alone.
+
+    Parameters
+    ----------
+    u : (N,) velocities of the step [m s⁻¹].
+    mass : (N,) cell masses (any consistent unit).
+    tol : the rounding bound of the step [m s⁻¹] (the channel step uses
+        ``2 N ε max(|u|, |w|, |V_wall|)``).
+    periodic : whether the seam (between cells N−1 and 0) is a face.
+
+    Returns
+    -------
+    (N,) array: ``u`` with each rounding-level run replaced by its mean.
+    """
+    u = np.asarray(u, dtype=np.float64)
+    n = u.size
+    out = u.copy()
+    if n < 2:
+        return out
+    fused = np.abs(np.diff(u)) <= tol  # face k+1 between cells k and k+1
+    # run labels: a new run starts after every face that is not fused
+    labels = np.concatenate(([0], np.cumsum(~fused)))
+    if periodic and abs(u[0] - u[-1]) <= tol and labels[-1] > 0:
+        labels[labels == labels[-1]] = 0  # the run across the seam is one run
+    count = np.bincount(labels)
+    momentum = np.bincount(labels, weights=mass * u)
+    total = np.bincount(labels, weights=mass)
+    lo = np.full(count.size, np.inf)
+    hi = np.full(count.size, -np.inf)
+    np.minimum.at(lo, labels, u)
+    np.maximum.at(hi, labels, u)
+    plug = (count >= 2) & (hi - lo <= tol)
+    mean = momentum / np.where(total > 0, total, 1.0)
+    where = plug[labels]
+    out[where] = mean[labels[where]]
+    return out

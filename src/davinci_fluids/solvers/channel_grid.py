@@ -39,7 +39,10 @@ from davinci_fluids.grids import Grid, RadialGrid
 from davinci_fluids.model.material import DaVinciMaterial, Forcing
 from davinci_fluids.model.profiles import as_profile
 from davinci_fluids.prox import tv1d
+from davinci_fluids.prox.tv1d import fuse_rounding_plugs
 from davinci_fluids.solvers.base import Certificate, Term
+
+EPS = float(np.finfo(np.float64).eps)
 
 #: the metrics a channel-like 1D grid may carry, by the name of the ``geometry`` argument
 METRICS = ("planar", "axisymmetric")
@@ -256,6 +259,12 @@ class ChannelGridSolver:
             left_wall=left,
             right_wall=right,
             periodic=dt * self.seam_capacity if self.channel.periodic else None,
+        )
+        # a plug at capacity on every face would carry the sums' rounding into the next step
+        # (fuse_rounding_plugs): make it exactly uniform, to the step's rounding bound
+        scale = max(np.max(np.abs(u)), np.max(np.abs(w)), abs(v_left), abs(v_right))
+        u = fuse_rounding_plugs(
+            u, self.mass, 2 * u.size * EPS * scale, periodic=self.channel.periodic
         )
         flux = friction_fluxes(
             u, w, self.mass, dt * self.capacity, (v_left, v_right),

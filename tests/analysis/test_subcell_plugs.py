@@ -1,0 +1,180 @@
+"""Issue 11, item 3: 2D plug edges to better than a cell, from the level set of the outer field.
+
+The free disc of the issue: radius 1, free wall, v₀ = 1 − r², γp/ρ = 0.02.  The axisymmetric
+law (docs/axisymmetric.md) gives the plug radius exactly: R³ = 2γp t/(ρk) with k = 1, so
+R(0.25) = 0.01^(1/3) = 0.2154.  The fused cells miss it by 4–7 % (a cell or two); the sub-cell
+edge must not.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import numpy as np
+import pytest
+from scipy.ndimage import map_coordinates
+
+import davinci_fluids as dv
+from davinci_fluids.analysis.plugs2d import subcell_plug_fraction
+
+pytestmark = pytest.mark.exact
+
+R_LAW = (2 * 0.02 * 0.25) ** (1 / 3)
+
+
+def _disc_config(cells: int, velocity: str, snapshots: int) -> dict:
+    """The free disc of radius 1, γp/ρ = 0.02, to t = 0.25 in 50 steps at tolerance 1e-8."""
+    return {
+        "material": {"density": 1.0, "friction": 0.5, "normal_stress": 0.04},
+        "forcing": {"gravity": 0.0},
+        "geometry": {"kind": "duct", "shape": "disk", "radius": 1.0, "cells": [cells, cells]},
+        "walls": {"type": "free"},
+        "initial": {"velocity": velocity},
+        "run": {"t_end": 0.25, "dt": 0.005, "snapshots": snapshots, "tolerance": 1e-8},
+        "output": {"figures": False},
+    }
+
+
+@functools.cache
+def _free_disc(cells: int):
+    return dv.run(_disc_config(cells, "1 - (x**2 + y**2)", 2))
+
+
+def _central(ds, cells):
+    """(u, plug cells, fraction, X, Y, h) of the plug at the centre at t = 0.25."""
+    u = ds.velocity.values[-1]
+    ids = ds.plug_id.values[-1]
+    x, y = ds.x.values, ds.y.values
+    X, Y = np.meshgrid(x, y)
+    h = float(x[1] - x[0])
+    plug = ids == ids[cells // 2, cells // 2]
+    frac = subcell_plug_fraction(u, plug, np.hypot(X, Y) < 1.0, h, h)
+    return u, plug, frac, x, y, h
+
+
+def _ray_radius(field, x, y, h, angles) -> float:
+    """Mean distance from the centre to where the bilinear interpolant of ``field`` falls
+    through ½, along rays at ``angles``."""
+    radii = []
+    r = np.linspace(0.0, 0.5, 5001)
+    for a in angles:
+        f = map_coordinates(field.astype(float), [(r * np.sin(a) - y[0]) / h,
+                                                  (r * np.cos(a) - x[0]) / h], order=1)  # fmt: skip
+        k = int(np.argmax(f < 0.5))
+        radii.append(r[k - 1] + (f[k - 1] - 0.5) / (f[k - 1] - f[k]) * (r[k] - r[k - 1]))
+    return float(np.mean(radii))
+
+
+#: rays within ±4° of the axes, and of the diagonals
+AXES = np.concatenate([np.radians([-4, -2, 0, 2, 4]) + k * np.pi / 2 for k in range(4)])
+DIAGONALS = AXES + np.pi / 4
+
+
+@pytest.mark.parametrize("cells", [64, 128, pytest.param(256, marks=pytest.mark.slow)])
+def test_the_subcell_radius_of_the_free_disc_plug_meets_the_law(cells):
+    """Sub-cell R_eq: +0.62 % / −0.56 % / −0.18 % at 64² / 128² / 256² (cells: −4.6 / −7.4 /
+    −4.4 %).  The goal: 1 % at 128², 0.5 % at 256²."""
+    ds = _free_disc(cells)
+    _, plug, frac, x, y, h = _central(ds, cells)
+    r_sub = np.sqrt(frac.sum() * h * h / np.pi)
+    r_cells = np.sqrt(plug.sum() * h * h / np.pi)
+    bound = {64: 0.01, 128: 0.01, 256: 0.005}[cells]
+    assert abs(r_sub / R_LAW - 1) <= bound
+    assert abs(r_sub - R_LAW) < abs(r_cells - R_LAW)  # and better than the fused cells
+    # the plug table reports it too
+    last = ds.plug_time.values == ds.plug_time.values.max()
+    pid = ds.plug_id.values[-1][cells // 2, cells // 2]
+    k = int(np.flatnonzero(last & (ds.plug_plug_id.values == pid))[0])
+    assert ds.plug_subcell_equivalent_radius.values[k] == pytest.approx(r_sub, rel=1e-12)
+    assert ds.plug_equivalent_radius.values[k] == pytest.approx(r_cells, rel=1e-12)
+
+
+@pytest.mark.parametrize("cells", [64, 128, pytest.param(256, marks=pytest.mark.slow)])
+def test_the_subcell_plug_is_round(cells):
+    """Radius along the axes minus along the diagonals: +0.16 h / +0.17 h / +0.03 h with the
+    sub-cell edge, against +1.0 h / +2.3 h / +2.75 h for the fused cells."""
+    _, plug, frac, x, y, h = _central(_free_disc(cells), cells)
+    sub = _ray_radius(frac, x, y, h, AXES) - _ray_radius(frac, x, y, h, DIAGONALS)
+    fused = _ray_radius(plug, x, y, h, AXES) - _ray_radius(plug, x, y, h, DIAGONALS)
+    assert abs(sub) < 0.5 * h
+    assert abs(sub) < abs(fused)
+
+
+def test_the_fraction_is_exact_for_a_plug_in_an_exactly_quadratic_outer_field():
+    """A plug at a maximum of an exactly quadratic field (plug value V on the disc where the
+    field exceeds V): the fitted quadratics are exact, so the sub-cell area is the disc's
+    area to the sub-sampling (8² points per cell), whatever cells the solver fused."""
+    n, h = 64, 1.0 / 32
+    x = (np.arange(n) + 0.5) * h - 1.0
+    X, Y = np.meshgrid(x, x)
+    radius = 0.3
+    field = 1.0 - (X**2 + Y**2)
+    value = 1.0 - radius**2
+    mask = np.ones((n, n), bool)
+    for shrink in (0.0, 1.5 * h):  # fused cells exact, or a cell and a half short
+        plug = np.hypot(X, Y) <= radius - shrink
+        # the unfused cells inside the true edge carry a small defect below V (as the
+        # solver's straddling cells do); the field outside the edge is exact
+        u = np.where(plug, value, np.where(field >= value, value - 1e-6, field))
+        area = subcell_plug_fraction(u, plug, mask, h, h).sum() * h * h
+        assert area == pytest.approx(np.pi * radius**2, rel=0.01)
+
+
+@functools.cache
+def _elliptic_ratios(cells: int) -> tuple[np.ndarray, np.ndarray]:
+    """Aspect ratio (x half-extent over y half-extent, rays along the axes) of the central plug
+    of v₀ = 1 − (2x² + y²) in the free disc, at t = 0.05 … 0.25: sub-cell and fused cells."""
+    ds = dv.run(_disc_config(cells, "1 - (2*x**2 + y**2)", 6))
+    x, y = ds.x.values, ds.y.values
+    X, Y = np.meshgrid(x, y)
+    h = float(x[1] - x[0])
+    sub, fused = [], []
+    for j in range(1, ds.sizes["time"]):
+        ids = ds.plug_id.values[j]
+        plug = ids == ids[cells // 2, cells // 2]
+        frac = subcell_plug_fraction(ds.velocity.values[j], plug, np.hypot(X, Y) < 1.0, h, h)
+        for field, out in ((frac, sub), (plug, fused)):
+            a_x = _ray_radius(field, x, y, h, [0.0, np.pi])
+            a_y = _ray_radius(field, x, y, h, [np.pi / 2, -np.pi / 2])
+            out.append(a_x / a_y)
+    return np.array(sub), np.array(fused)
+
+
+def _spread(r: np.ndarray) -> float:
+    return float(np.ptp(r) / np.mean(r))
+
+
+@pytest.mark.slow
+def test_an_elliptic_plug_keeps_its_shape_better_measured_subcell():
+    """The plug of an exactly quadratic maximum is self-similar (THEORY.md §4.4: the flow is
+    invariant under x → bx, t → b³t, v → b²v): its aspect ratio is constant in time.  At 128²
+    the sub-cell ratio spreads by 4.4 % over t ∈ [0.05, 0.25], the fused cells' by 13 %."""
+    sub, fused = _elliptic_ratios(128)
+    assert _spread(sub) < 0.5 * _spread(fused)
+    assert np.all((sub > 0.7) & (sub < 1.0))  # narrower along the more curved x
+
+
+@pytest.mark.slow
+def test_an_elliptic_plug_keeps_its_aspect_ratio_within_2_percent_at_256():
+    """At 256² the sub-cell aspect ratio stays within 2 % over the run (1.1 % measured;
+    the fused cells: 6.3 %)."""
+    sub, _ = _elliptic_ratios(256)
+    assert _spread(sub) <= 0.02
+
+
+def test_the_subcell_edge_moves_at_the_law_s_speed():
+    """The mean normal speed of the sub-cell edge (its area rate over its perimeter, centred
+    differences over ±0.025 s) against dR/dt = R/(3t): −1.5 % at t = 0.125 and +0.6 % at
+    t = 0.25 at 128² (the fused cells' rate over 2πR_eq: +6 % and −35 %)."""
+    ds = dv.run(_disc_config(128, "1 - (x**2 + y**2)", 11))
+    t, pid = ds.plug_time.values, ds.plug_plug_id.values
+    for j in (5, 10):
+        centre = ds.plug_id.values[j][64, 64]
+        k = int(np.flatnonzero((t == ds.time.values[j]) & (pid == centre))[0])
+        radius = (2 * 0.02 * t[k]) ** (1 / 3)
+        exact = radius / (3 * t[k])
+        speed = ds.plug_subcell_normal_speed.values[k]
+        cells = ds.plug_area_rate.values[k] / (2 * np.pi * ds.plug_equivalent_radius.values[k])
+        assert speed == pytest.approx(exact, rel=0.03)
+        assert abs(speed - exact) < abs(cells - exact)
+        assert ds.plug_subcell_perimeter.values[k] == pytest.approx(2 * np.pi * radius, rel=0.02)
