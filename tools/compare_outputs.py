@@ -284,6 +284,13 @@ def _compare_attr(cmp: Comparison, where: str, key: str, ref: Any, new: Any, rto
             except json.JSONDecodeError:
                 pass
             else:
+                if (
+                    key == "parameters"
+                    and isinstance(ref_json, dict)
+                    and isinstance(new_json, dict)
+                ):
+                    # the model's parameters carry the config's tables, mask path included
+                    ref_json, new_json = _normalise_config(ref_json), _normalise_config(new_json)
                 _compare_json(cmp, where, ref_json, new_json, rtol)
                 return
         if ref != new:

@@ -43,7 +43,16 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--quiet", action="store_true", help="no progress bar or summary")
     v = sub.add_parser("validate", help="check a config without running it")
     v.add_argument("config")
+    i = sub.add_parser(
+        "info", help="what a run directory holds: status, config, certificates, plugs"
+    )
+    i.add_argument("dir", help="a run directory (the --out of a run)")
     for parser in (r, v):
+        parser.add_argument(
+            "--set", action="append", default=[], metavar="KEY=VALUE", dest="overrides",
+            help="change one config key (repeatable), e.g. --set material.friction=0.3; the "
+            "config stored with the run is the one with these changes",
+        )  # fmt: skip
         parser.add_argument(
             "--max-memory",
             type=float,
@@ -65,20 +74,72 @@ def _default_config_text() -> str:
     return resources.files("davinci_fluids.examples").joinpath(DEFAULT_EXAMPLE).read_text("utf-8")
 
 
-def _load(config_path: str | None):
-    from davinci_fluids.io.config import load_config, parse_config
+def _load(config_path: str | None, overrides: list[str] | None = None):
+    from davinci_fluids.io.config import apply_overrides, load_config, parse_config
 
     if config_path is None:
         import tomllib
 
-        return parse_config(tomllib.loads(_default_config_text()))
-    return load_config(config_path)
+        return parse_config(
+            apply_overrides(tomllib.loads(_default_config_text()), overrides or [])
+        )
+    return load_config(config_path, overrides or [])
+
+
+def _info(args) -> int:
+    """``davinci info DIR``: what the run in DIR was, from its own files (nothing is rerun)."""
+    import json
+
+    import numpy as np
+    import xarray as xr
+
+    from davinci_fluids.io.rundir import read_manifest
+
+    out = Path(args.dir)
+    result = out / "result.nc"
+    if not out.is_dir() or not result.is_file():
+        raise ConfigError("DIR", f"{out} holds no run (no result.nc); give the --out of a run")
+    manifest = read_manifest(out)
+    if manifest is None:
+        integrity = "no manifest (an unfinished or interrupted run)"
+    else:
+        problems = manifest.verify(out)
+        integrity = "every output matches its manifest hash" if not problems else (
+            "manifest problems: " + "; ".join(problems))  # fmt: skip
+    with xr.open_dataset(result, engine="h5netcdf") as ds:
+        attrs = dict(ds.attrs)
+        lines = [
+            f"{out}: {attrs.get('status', '?')} ({integrity})",
+            f"  made by {attrs.get('package', 'davinci-fluids')} {attrs.get('version', '?')}, "
+            f"method {attrs.get('method', '?')}, t_end {attrs.get('t_end', '?')} s, "
+            f"{ds.sizes.get('time', 0)} snapshots, {attrs.get('steps_done', '?')} steps",
+            f"  solver: {attrs.get('solver', '?')}",
+        ]
+        if "step_gap" in ds:
+            gaps = ds.step_gap.values
+            lines.append(f"  certificates: {gaps.size} steps, max relative gap {np.nanmax(gaps):.2e}"
+                         + (f", tolerance {attrs['tolerance']}" if "tolerance" in attrs else ""))  # fmt: skip
+        events = json.loads(attrs.get("events", "[]"))
+        kinds = [e[1] for e in events]
+        counts = ", ".join(f"{kinds.count(k)} {k}" + ("s" if kinds.count(k) != 1 else "")
+                           for k in sorted(set(kinds))) or "none"  # fmt: skip
+        lines.append(f"  plugs: {ds.sizes.get('plug_record', 0)} records; events: {counts}")
+    summary = out / "summary.json"
+    if summary.is_file():
+        for fit in json.loads(summary.read_text()).get("plugs", []):
+            lines.extend(growth_fit_lines(fit))
+    config = out / CONFIG_NAME
+    if config.is_file():
+        lines.append(f"  config ({config}):")
+        lines.extend(f"    {line}" for line in config.read_text().splitlines() if line.strip())
+    print("\n".join(lines))
+    return 0
 
 
 def _validate(args) -> int:
     from davinci_fluids.api import build, build_simulation
 
-    config = _load(args.config)
+    config = _load(args.config, args.overrides)
     build_simulation(config, **_limits(args))  # every object built, profiles evaluated
     print(
         f"{args.config}: valid ({build(config).description}, method {config.run.method}, "
@@ -181,12 +242,12 @@ def _run(args) -> int:
     from davinci_fluids.simulation.checkpoint import CHECKPOINT_NAME
 
     if args.resume:
-        if args.config:
+        if args.config or args.overrides:
             raise ConfigError(
-                "--resume", "takes the config from DIR/config.toml; do not pass CONFIG too"
+                "--resume", "takes the config from DIR/config.toml; do not pass CONFIG or --set"
             )
         return _resume(args)
-    config = _load(args.config)
+    config = _load(args.config, args.overrides)
     out = Path(args.out or config.output.dir)
     # every object is built (and every profile evaluated) before anything on disk is touched
     sim = build_simulation(
@@ -210,6 +271,11 @@ def _run(args) -> int:
             clear_previous_run(out)
         stored = out / CONFIG_NAME
         own = args.config is not None and stored.exists() and stored.samefile(args.config)
+        if own and args.overrides:
+            raise ConfigError(
+                "--set", f"the config is {stored} itself, which keeps the run's config and is "
+                "never rewritten; copy it elsewhere, or choose another --out",
+            )  # fmt: skip
         if not own:  # the user's own config file is never rewritten
             atomic_write_text(stored, config_to_toml(config))
         return _finish(sim, config, out, args)
@@ -333,6 +399,8 @@ def main(argv: list[str] | None = None) -> int:
         with np.errstate(all="ignore"):
             if args.command == "validate":
                 return _validate(args)
+            if args.command == "info":
+                return _info(args)
             return _run(args)
     except ConfigError as exc:
         if args.debug:

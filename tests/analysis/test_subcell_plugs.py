@@ -162,6 +162,7 @@ def test_an_elliptic_plug_keeps_its_aspect_ratio_within_2_percent_at_256():
     assert _spread(sub) <= 0.02
 
 
+@pytest.mark.slow
 def test_the_subcell_edge_moves_at_the_law_s_speed():
     """The mean normal speed of the sub-cell edge (its area rate over its perimeter, centred
     differences over ±0.025 s) against dR/dt = R/(3t): −1.5 % at t = 0.125 and +0.6 % at

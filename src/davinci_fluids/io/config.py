@@ -8,6 +8,7 @@ is ``docs/config.md``.
 from __future__ import annotations
 
 import tomllib
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, Literal
 
@@ -422,8 +423,43 @@ def parse_config(data: dict[str, Any]) -> Config:
 MAX_CONFIG_BYTES = 1 << 20
 
 
-def load_config(path: str | Path) -> Config:
-    """Read and validate a TOML config file (a regular UTF-8 file of at most 1 MiB)."""
+def apply_overrides(data: dict[str, Any], overrides: Sequence[str]) -> dict[str, Any]:
+    """Set ``KEY=VALUE`` overrides (``davinci run --set``) in a raw config table, in place.
+
+    ``KEY`` is a dotted path (``material.friction``, ``walls.left.velocity``); missing tables
+    on the way are created, so the schema then names an unknown key as it would in the file.
+    ``VALUE`` is read as a TOML value (``0.3``, ``[64, 64]``, ``true``, ``"1 - x**2"``); text
+    that is not one is taken as a string, so ``--set initial.velocity=1-x**2`` needs no
+    quotes.  Raises :class:`ConfigError` (key ``--set``) for an item without ``=``, an empty
+    key part, or a path through a value that is not a table.
+    """
+    for item in overrides:
+        key, sep, text = item.partition("=")
+        key = key.strip()
+        parts = key.split(".")
+        if not sep or not all(parts):
+            raise ConfigError(
+                "--set", f"expected KEY=VALUE with a dotted KEY such as material.friction=0.3, "
+                f"got {item!r}",
+            )  # fmt: skip
+        try:
+            value = tomllib.loads(f"v = {text.strip()}")["v"]
+        except (tomllib.TOMLDecodeError, ValueError, RecursionError):
+            value = text.strip()
+        table = data
+        for depth, part in enumerate(parts[:-1]):
+            nxt = table.setdefault(part, {})
+            if not isinstance(nxt, dict):
+                where = ".".join(parts[: depth + 1])
+                raise ConfigError("--set", f"{key}: {where} is a value, not a table")
+            table = nxt
+        table[parts[-1]] = value
+    return data
+
+
+def load_config(path: str | Path, overrides: Sequence[str] = ()) -> Config:
+    """Read and validate a TOML config file (a regular UTF-8 file of at most 1 MiB), with
+    ``KEY=VALUE`` overrides applied first (:func:`apply_overrides`)."""
     path = Path(path)
     try:
         if not path.exists():
@@ -458,7 +494,7 @@ def load_config(path: str | Path) -> Config:
         mask = Path(geometry["mask"]).expanduser()
         if not mask.is_absolute():
             geometry["mask"] = str((path.parent / mask).resolve())
-    return parse_config(data)
+    return parse_config(apply_overrides(data, overrides))
 
 
 def config_to_toml(config: Config) -> str:
