@@ -16,3 +16,26 @@ def write(tmp_path, text, name="case.toml"):
     path = tmp_path / name
     path.write_text(text)
     return path
+
+
+#: a small channel run (200 cells, 50 steps) that the command-line tests share
+SMALL = """
+[material]
+density = 1.0
+friction = 0.5
+normal_stress = 1.0
+[forcing]
+gravity = 1.0
+[geometry]
+kind = "channel"
+x = [-1.0, 1.0]
+cells = 200
+[walls]
+type = "free"
+[initial]
+velocity = "1 - 0.5*(x/0.5)**2"
+[run]
+t_end = 0.05
+dt = 1e-3
+snapshots = 6
+"""

@@ -10,32 +10,11 @@ import time
 import numpy as np
 import pytest
 import xarray as xr
-from cli_helpers import davinci, write
+from cli_helpers import SMALL, davinci, write
 
 from davinci_fluids.cli import main
 
 pytestmark = pytest.mark.exact
-
-SMALL = """
-[material]
-density = 1.0
-friction = 0.5
-normal_stress = 1.0
-[forcing]
-gravity = 1.0
-[geometry]
-kind = "channel"
-x = [-1.0, 1.0]
-cells = 200
-[walls]
-type = "free"
-[initial]
-velocity = "1 - 0.5*(x/0.5)**2"
-[run]
-t_end = 0.05
-dt = 1e-3
-snapshots = 6
-"""
 
 
 def test_run_end_to_end(tmp_path):

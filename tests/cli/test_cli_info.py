@@ -1,32 +1,11 @@
 """`davinci info DIR` (issue 12): what a run was, read from its own files."""
 
 import pytest
-from cli_helpers import davinci, write
+from cli_helpers import SMALL, davinci, write
 
 pytestmark = pytest.mark.exact
 
-CASE = """
-[material]
-density = 1.0
-friction = 0.5
-normal_stress = 1.0
-[forcing]
-gravity = 0.0
-[geometry]
-kind = "channel"
-x = [-1.0, 1.0]
-cells = 200
-[walls]
-type = "free"
-[initial]
-velocity = "1 - x**2"
-[run]
-t_end = 0.004
-dt = 1e-4
-snapshots = 11
-[output]
-figures = false
-"""
+CASE = SMALL + "[output]\nfigures = false\n"
 
 
 def test_info_reports_status_integrity_fits_and_config(tmp_path):
@@ -36,7 +15,7 @@ def test_info_reports_status_integrity_fits_and_config(tmp_path):
     assert res.returncode == 0, res.stderr
     text = res.stdout
     assert text.splitlines()[0] == f"{out}: complete (every output matches its manifest hash)"
-    assert "method grid, t_end 0.004 s, 11 snapshots, 40 steps" in text
+    assert "method grid, t_end 0.05 s, 6 snapshots, 50 steps" in text
     assert "plug 0 (interior): half_width" in text and "agrees" in text  # the fit and verdict
     assert "    friction = 0.5" in text  # the stored config
     # a changed output is reported, not hidden

@@ -4,35 +4,14 @@ and the effective config is what the run stores."""
 import numpy as np
 import pytest
 import xarray as xr
-from cli_helpers import davinci, write
+from cli_helpers import SMALL, davinci, write
 
 from davinci_fluids.errors import ConfigError
 from davinci_fluids.io.config import apply_overrides, load_config
 
 pytestmark = pytest.mark.exact
 
-SMALL = """
-[material]
-density = 1.0
-friction = 0.5
-normal_stress = 1.0
-[forcing]
-gravity = 1.0
-[geometry]
-kind = "channel"
-x = [-1.0, 1.0]
-cells = 100
-[walls]
-type = "free"
-[initial]
-velocity = "1 - 0.5*(x/0.5)**2"
-[run]
-t_end = 0.02
-dt = 1e-3
-snapshots = 3
-[output]
-figures = false
-"""
+CASE = SMALL + "[output]\nfigures = false\n"
 
 
 def test_values_are_read_as_toml_or_else_as_text():
@@ -59,8 +38,8 @@ def test_a_malformed_override_names_the_flag(item, message):
 
 
 def test_a_run_with_set_equals_a_run_of_the_edited_file_and_stores_it(tmp_path):
-    base = write(tmp_path, SMALL)
-    edited = write(tmp_path, SMALL.replace("friction = 0.5", "friction = 0.3"), "edited.toml")
+    base = write(tmp_path, CASE)
+    edited = write(tmp_path, CASE.replace("friction = 0.5", "friction = 0.3"), "edited.toml")
     a = davinci("run", str(base), "--out", str(tmp_path / "a"), "--quiet",
                 "--set", "material.friction=0.3")  # fmt: skip
     b = davinci("run", str(edited), "--out", str(tmp_path / "b"), "--quiet")
@@ -74,7 +53,7 @@ def test_a_run_with_set_equals_a_run_of_the_edited_file_and_stores_it(tmp_path):
 
 
 def test_a_bad_override_is_one_line_exit_2_and_writes_nothing(tmp_path):
-    cfg = write(tmp_path, SMALL)
+    cfg = write(tmp_path, CASE)
     out = tmp_path / "out"
     res = davinci("run", str(cfg), "--out", str(out), "--set", "material.fricton=0.3")
     assert res.returncode == 2
