@@ -42,30 +42,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 import xarray as xr
+from cli_helpers import SMALL
 
 pytestmark = pytest.mark.exact
 
-CHANNEL = """
-[material]
-density = 1.0
-friction = 0.5
-normal_stress = 1.0
-[forcing]
-gravity = 1.0
-[geometry]
-kind = "channel"
-x = [-1.0, 1.0]
-cells = 200
-[walls]
-type = "free"
-[initial]
-velocity = "1 - 0.5*(x/0.5)**2"
-[run]
-t_end = 0.2
-dt = 1e-3
-snapshots = 6
-checkpoint_every = 10
-"""
+#: the shared small channel, run longer and checkpointed every 10 steps
+CHANNEL = SMALL.replace("t_end = 0.05", "t_end = 0.2") + "checkpoint_every = 10\n"
 #: checkpoints the channel run writes (every 10 of its 200 steps, at every snapshot, at the end)
 CHANNEL_CHECKPOINTS = 21
 

@@ -198,6 +198,16 @@ def _end_slope(f: Callable[[np.ndarray], np.ndarray], x: float, inward: float, h
                            - 3 * vals[4]) / (12 * h))  # fmt: skip
 
 
+def _degenerate(curvature: float, v_top: float, h: float) -> bool:
+    """A curvature below the round-off of the difference formula: a degenerate extremum."""
+    return abs(curvature) / 2.0 * h**2 < 1e-9 * max(abs(v_top), 1.0)
+
+
+def _parabola(v_top: float, curvature: float) -> Callable[[np.ndarray], np.ndarray]:
+    """v₀'s local model at an extremum, v_top + ½ v₀'' d²."""
+    return lambda d: v_top + 0.5 * curvature * d**2
+
+
 def _one(f: Callable[[np.ndarray], np.ndarray], x: float) -> float:
     return float(f(np.array([x]))[0])
 
@@ -270,15 +280,14 @@ def seeds_1d(
     for x0 in _extrema_1d(initial, a, b, periodic, cells):
         if axis and x0 - a < 2 * h:
             continue  # the axis is its own seed below
-        c2 = abs(_curvature(initial, x0, h)) / 2.0
+        curvature = _curvature(initial, x0, h)
+        c2 = abs(curvature) / 2.0
         v_top = _one(initial, x0)
-        if c2 * h**2 < 1e-9 * max(abs(v_top), 1.0):
+        if _degenerate(curvature, v_top, h):
             seeds.append(Seed("extremum", x0, "half_width", None, None, None,
                               note="degenerate extremum (v0'' = 0): no closed-form law"))  # fmt: skip
             continue
-        sign = np.sign(_curvature(initial, x0, h))
-        reach = _model_range(initial, x0, lambda d, v=v_top, c=c2, s=sign: v + s * c * d**2,
-                             (-1, 1), 0.5 * length)  # fmt: skip
+        reach = _model_range(initial, x0, _parabola(v_top, curvature), (-1, 1), 0.5 * length)
         tr, rho = _one(traction, x0), _one(density, x0)
         seeds.append(Seed("extremum", x0, "half_width", 1.0 / 3.0,
                           float(np.cbrt(3 * tr / (2 * rho * c2))), _LAWS["extremum"],
@@ -286,10 +295,9 @@ def seeds_1d(
     if axis:
         c = _curvature(initial, a, h)
         k = abs(c) / 2.0
-        if k * h**2 >= 1e-9 * max(abs(_one(initial, a)), 1.0):
-            v_top = _one(initial, a)
-            signed = np.sign(c) * k
-            reach = _model_range(initial, a, lambda d: v_top + signed * d**2, (1,), length)
+        v_top = _one(initial, a)
+        if not _degenerate(c, v_top, h):
+            reach = _model_range(initial, a, _parabola(v_top, c), (1,), length)
             pre = float(np.cbrt(2 * _one(traction, a) / (_one(density, a) * k)))
             seeds.append(Seed("axis", a, "radius", 1.0 / 3.0, pre, _LAWS["axis"],
                               law_range=reach, side="left"))  # fmt: skip
