@@ -39,3 +39,23 @@ t_end = 0.05
 dt = 1e-3
 snapshots = 6
 """
+
+
+#: the tables after [material] of a small channel on [0, 1] (100 cells, 30 steps, no figures)
+#: under v0 = 4x(1 - x): the parameter and lithostatic-load tests put their material before it
+UNIT_CHANNEL = """
+[geometry]
+kind = "channel"
+x = [0.0, 1.0]
+cells = 100
+[walls]
+type = "free"
+[initial]
+velocity = "4*x*(1-x)"
+[run]
+t_end = 0.03
+dt = 1e-3
+snapshots = 4
+[output]
+figures = false
+"""

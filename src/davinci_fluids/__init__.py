@@ -11,7 +11,8 @@ The public API (stable names):
   :class:`Stepper` protocol a new model implements; :class:`FrontTrackingSimulation` (the
   paper's front tracking);
 - time loop: :class:`Simulation` with :class:`Tracker` diagnostics and schedules;
-- from a config: :func:`build_simulation`, :func:`run`; new config kinds through
+- from a config: :func:`build_simulation`, :func:`run`; many runs of one config on Dask:
+  :func:`sweep` (:mod:`davinci_fluids.studies`); new config kinds through
   :func:`register_kind` (docs/developer.md);
 - :mod:`davinci_fluids.prox` (:func:`~davinci_fluids.prox.tv1d`,
   :func:`~davinci_fluids.prox.tv2d`), :mod:`davinci_fluids.analytic` (closed forms) and
@@ -23,8 +24,12 @@ is one line and exit code 130, not a traceback.
 """
 
 import importlib
+import sys
 
 from davinci_fluids._version import __version__
+
+if "xarray" in sys.modules:  # xarray is loaded already: ds.davinci costs nothing more
+    importlib.import_module("davinci_fluids.accessor")
 
 #: public name -> module that defines it
 _SOURCES = {
@@ -65,6 +70,7 @@ _SOURCES = {
     "register_diagnostic": "davinci_fluids.simulation",
     "register_kind": "davinci_fluids.io.registry",
     "run": "davinci_fluids.api",
+    "sweep": "davinci_fluids.studies",
 }
 _SUBMODULES = ("analytic", "plotting", "prox")
 
@@ -129,4 +135,5 @@ __all__ = [
     "register_diagnostic",
     "register_kind",
     "run",
+    "sweep",
 ]

@@ -15,10 +15,11 @@ from typing import Any
 
 import xarray as xr
 
-import davinci_fluids.io.kinds  # noqa: F401  (registers the built-in kinds)
+import davinci_fluids.accessor  # noqa: F401  (registers ds.davinci)
 from davinci_fluids._version import __version__
 from davinci_fluids.errors import ConfigError
-from davinci_fluids.io.config import Config, config_to_toml, parse_config
+from davinci_fluids.io.config import Config, config_to_toml, inline_parameters, parse_config
+from davinci_fluids.io.kinds import summarize  # registers the built-in kinds
 from davinci_fluids.io.registry import Built, kind_of
 from davinci_fluids.simulation import FrontTrackingSimulation, Simulation
 
@@ -28,8 +29,9 @@ def _config(config: Config | dict[str, Any]) -> Config:
 
 
 def build(config: Config | dict[str, Any]) -> Built:
-    """The model objects, domain and stepper a config describes (validated on construction)."""
-    config = _config(config)
+    """The model objects, domain and stepper a config describes (validated on construction);
+    ``[parameters]`` are substituted into the expressions first (:func:`inline_parameters`)."""
+    config = inline_parameters(_config(config))
     return kind_of(config).build(config)
 
 
@@ -67,12 +69,16 @@ def build_simulation(
     """
     from davinci_fluids.io.resources import check
 
-    config = _config(config)
+    written = _config(config)
+    # the config as written (names and all) is stored and resumed from; the model is built
+    # from the one with the parameters' numbers in its expressions
+    config = inline_parameters(written)
     check(config, max_memory=max_memory, max_steps=max_steps)
     kind = kind_of(config)
     built = kind.build(config)
     hashes = input_hashes(config)
-    provenance = {"config": config_to_toml(config), "davinci_fluids_version": __version__}
+    provenance: dict[str, Any] = {"config": config_to_toml(written),
+                                  "davinci_fluids_version": __version__}  # fmt: skip
     if hashes:
         provenance["input_files"] = json.dumps(hashes)
     run = config.run
@@ -88,15 +94,6 @@ def build_simulation(
         checkpoint_every=run.checkpoint_every, progress=progress, provenance=provenance,
         input_hashes=hashes,
     )  # fmt: skip
-
-
-def summarize(ds: xr.Dataset, config: Config) -> dict[str, Any]:
-    """summary.json: growth-law fits per plug, with the analytic values where they exist."""
-    kind = kind_of(config)
-    if kind.summarize is None:
-        return {"method": ds.attrs.get("method"), "status": ds.attrs.get("status"),
-                "t_end": float(ds.time.values[-1]), "plugs": [], "version": __version__}  # fmt: skip
-    return kind.summarize(ds, config)
 
 
 def run(config: Config | dict[str, Any], out_dir: str | Path | None = None) -> xr.Dataset:

@@ -11,6 +11,7 @@ one).  The run directory's lifecycle (lock, manifest last, resume) is
 from __future__ import annotations
 
 import argparse
+import json
 import signal
 import sys
 import time
@@ -18,10 +19,18 @@ from importlib import resources
 from pathlib import Path
 
 from davinci_fluids._version import __version__
-from davinci_fluids.errors import ConfigError, DavinciError, SimulationError
+from davinci_fluids.errors import ConfigError, DavinciError
+from davinci_fluids.runs import (
+    CONFIG_NAME,
+    growth_fit_lines,
+    load_run_config,
+    one_line,
+    resource_limits,
+    run_command,
+)
 
-DEFAULT_EXAMPLE = "paper_parabola.toml"
-CONFIG_NAME = "config.toml"
+#: kinds with a packaged starter config (davinci_fluids/examples/starter_KIND.toml)
+STARTER_KINDS = ("channel", "pipe", "duct", "plane")
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -47,6 +56,41 @@ def _parser() -> argparse.ArgumentParser:
         "info", help="what a run directory holds: status, config, certificates, plugs"
     )
     i.add_argument("dir", help="a run directory (the --out of a run)")
+    n = sub.add_parser("init", help="write a commented starter config for a kind")
+    n.add_argument("kind", choices=STARTER_KINDS, help="the flow to pose")
+    n.add_argument("--out", help="the file to write (default: KIND.toml here)")
+    n.add_argument("--force", action="store_true", help="replace an existing file")
+    g = sub.add_parser("plot", help="(re)draw the figures of a run directory from its result.nc")
+    g.add_argument("dir", help="a run directory (the --out of a run)")
+    g.add_argument("--figure", action="append", default=[], metavar="NAME",
+                   help="only this figure (repeatable): the file stem, e.g. profiles, "
+                   "plug_growth, velocity_maps, plane_maps, plane_budgets")  # fmt: skip
+    g.add_argument("--times", metavar="T1,T2,...",
+                   help="only the snapshots nearest these times [s]")  # fmt: skip
+    g.add_argument("--format", action="append", default=[], choices=("png", "pdf", "svg"),
+                   help="file format (repeatable; default png)")  # fmt: skip
+    s = sub.add_parser(
+        "sweep", help="run a config for every combination of varied values, on Dask",
+        description="Each member is a normal run (DIR/members/NAME, made as davinci run CONFIG "
+        "--set KEY=VALUE would make it); DIR also gets members.csv, fits.csv, sweep.nc (the "
+        "members stacked, one dimension per varied key) and sweep_fits.png.",
+    )  # fmt: skip
+    s.add_argument("config", nargs="?", help="the base TOML config")
+    s.add_argument(
+        "--vary", action="append", default=[], metavar="KEY=V1,V2,...",
+        help="a key and its values (repeatable), e.g. --vary material.friction=0.3,0.5,0.7",
+    )  # fmt: skip
+    s.add_argument("--zip", action="store_true",
+                   help="pair the values of the keys in order instead of every combination")  # fmt: skip
+    s.add_argument("--out", default="sweep", help="the sweep directory (default: ./sweep)")
+    s.add_argument("--resume", metavar="DIR",
+                   help="continue the sweep in DIR: rerun only missing or failed members")  # fmt: skip
+    s.add_argument("--scheduler", metavar="ADDRESS",
+                   help="a dask.distributed scheduler, e.g. tcp://host:8786 (default: "
+                   "$DAVINCI_SCHEDULER, else a local cluster)")  # fmt: skip
+    s.add_argument("--workers", type=int, metavar="N",
+                   help="local worker processes (default: one per core)")  # fmt: skip
+    s.add_argument("--quiet", action="store_true", help="no progress bar or summary")
     for parser in (r, v):
         parser.add_argument(
             "--set", action="append", default=[], metavar="KEY=VALUE", dest="overrides",
@@ -64,31 +108,8 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
-def _limits(args) -> dict[str, float | None]:
-    """The resource limits the flags set (None: the defaults of io.resources)."""
-    gib = args.max_memory
-    return {"max_memory": None if gib is None else gib * 2**30, "max_steps": args.max_steps}
-
-
-def _default_config_text() -> str:
-    return resources.files("davinci_fluids.examples").joinpath(DEFAULT_EXAMPLE).read_text("utf-8")
-
-
-def _load(config_path: str | None, overrides: list[str] | None = None):
-    from davinci_fluids.io.config import apply_overrides, load_config, parse_config
-
-    if config_path is None:
-        import tomllib
-
-        return parse_config(
-            apply_overrides(tomllib.loads(_default_config_text()), overrides or [])
-        )
-    return load_config(config_path, overrides or [])
-
-
 def _info(args) -> int:
     """``davinci info DIR``: what the run in DIR was, from its own files (nothing is rerun)."""
-    import json
 
     import numpy as np
     import xarray as xr
@@ -136,254 +157,102 @@ def _info(args) -> int:
     return 0
 
 
+def _init(args) -> int:
+    """``davinci init KIND``: the packaged, commented starter config of a kind."""
+    from davinci_fluids.io.output import atomic_write_text
+
+    text = resources.files("davinci_fluids.examples").joinpath(f"starter_{args.kind}.toml")
+    out = Path(args.out or f"{args.kind}.toml")
+    if out.exists() and not args.force:
+        raise ConfigError("--out", f"{out} exists; pass --force to replace it, or choose "
+                          "another --out")  # fmt: skip
+    if out.exists() and not out.is_file():
+        raise ConfigError("--out", f"{out} is not a regular file")
+    atomic_write_text(out, text.read_text("utf-8"))
+    print(f"wrote {out}: run it with davinci run {out}")
+    return 0
+
+
+def _plot(args) -> int:
+    """``davinci plot DIR``: every figure of the run again, from result.nc and summary.json."""
+    import numpy as np
+    import xarray as xr
+
+    from davinci_fluids.io.output import atomic_write
+    from davinci_fluids.plotting import figure_files
+
+    out = Path(args.dir)
+    result = out / "result.nc"
+    if not result.is_file():
+        raise ConfigError("DIR", f"{out} holds no run (no result.nc); give the --out of a run")
+    summary = out / "summary.json"
+    fits = json.loads(summary.read_text()).get("plugs", []) if summary.is_file() else []
+    with xr.open_dataset(result, engine="h5netcdf") as ds:
+        ds = ds.load()
+    if args.times:
+        try:
+            wanted = [float(t) for t in args.times.split(",")]
+        except ValueError:
+            raise ConfigError("--times", f"expected numbers such as 0,0.01,0.05, got "
+                              f"{args.times!r}") from None  # fmt: skip
+        index = sorted({int(np.argmin(np.abs(ds.time.values - t))) for t in wanted})
+        ds = ds.isel(time=index)
+    drawers = figure_files(ds, fits)
+    names = {Path(n).stem: draw for n, draw in drawers.items()}
+    unknown = [f for f in args.figure if f not in names]
+    if unknown:
+        raise ConfigError("--figure", f"{unknown[0]!r} is not a figure of this run; it has: "
+                          f"{', '.join(names) or 'none'}")  # fmt: skip
+    written = []
+    for stem, draw in names.items():
+        if args.figure and stem not in args.figure:
+            continue
+        for fmt in args.format or ["png"]:
+            atomic_write(out / f"{stem}.{fmt}", draw)
+            written.append(f"{stem}.{fmt}")
+    print(f"{out}: drew {', '.join(written) or 'no figure (this run has none)'}")
+    return 0
+
+
+def _sweep(args) -> int:
+    """``davinci sweep``: the members on Dask, then the member table's verdict."""
+    from davinci_fluids.studies.sweeps import parse_vary, sweep
+
+    if args.resume and (args.config or args.vary):
+        raise ConfigError("--resume", "takes the sweep from DIR/sweep.json; do not pass CONFIG "
+                          "or --vary")  # fmt: skip
+    if not args.resume and not args.config:
+        raise ConfigError("CONFIG", "give the base config of the sweep (or --resume DIR)")
+    out = Path(args.resume or args.out)
+    started = time.perf_counter()
+    ds = sweep(
+        None if args.resume else args.config, None if args.resume else parse_vary(args.vary),
+        out, mode="zip" if args.zip else "product", scheduler=args.scheduler,
+        workers=args.workers, resume=bool(args.resume), progress=False if args.quiet else None,
+    )  # fmt: skip
+    members = json.loads(ds.attrs["members"])
+    failed = [m for m in members if m["status"] != "complete"]
+    if not args.quiet:
+        print(f"davinci: sweep of {len(members)} members in {time.perf_counter() - started:.1f} s"
+              f" -> {out}/ ({len(members) - len(failed)} complete, {len(failed)} failed)")  # fmt: skip
+    for m in failed:
+        print(f"davinci: member {m['name']} failed: {m['error']}", file=sys.stderr)
+    if failed:
+        print(f"davinci: rerun the failed members with: davinci sweep --resume {out}",
+              file=sys.stderr)  # fmt: skip
+    return 1 if failed else 0
+
+
 def _validate(args) -> int:
     from davinci_fluids.api import build, build_simulation
 
-    config = _load(args.config, args.overrides)
-    build_simulation(config, **_limits(args))  # every object built, profiles evaluated
+    config = load_run_config(args.config, args.overrides)
+    build_simulation(config, **resource_limits(args))  # every object built, profiles evaluated
     print(
         f"{args.config}: valid ({build(config).description}, method {config.run.method}, "
         f"t_end {config.run.t_end:g} s)"
     )
     return 0
-
-
-def _config_changes(old: str, new: str) -> str:
-    """The keys whose values differ between two config texts, as ``key: old -> new``."""
-    import tomllib
-
-    def flat(text: str) -> dict[str, object]:
-        out: dict[str, object] = {}
-
-        def walk(prefix: str, table: dict) -> None:
-            for k, v in table.items():
-                if isinstance(v, dict):
-                    walk(f"{prefix}{k}.", v)
-                else:
-                    out[prefix + k] = v
-
-        walk("", tomllib.loads(text))
-        return out
-
-    a, b = flat(old), flat(new)
-    keys = sorted(k for k in a.keys() | b.keys() if a.get(k) != b.get(k))
-    shown = [f"{k}: {a.get(k, '(none)')!r} -> {b.get(k, '(none)')!r}" for k in keys[:4]]
-    return "; ".join(shown) + (f"; and {len(keys) - 4} more" if len(keys) > 4 else "")
-
-
-def _summary(ds, config) -> tuple[dict, str | None]:
-    """summary.json, or a minimal one with the analysis error: the run's results are kept
-    even when a fit cannot be made."""
-    from davinci_fluids.api import summarize
-
-    try:
-        return summarize(ds, config), None
-    except (DavinciError, ArithmeticError, ValueError) as exc:
-        summary = {"method": ds.attrs.get("method"), "status": ds.attrs.get("status"),
-                   "t_end": float(ds.time.values[-1]), "plugs": [],
-                   "analysis_error": f"{type(exc).__name__}: {exc}", "version": __version__}  # fmt: skip
-        return summary, str(exc)
-
-
-def _finish(sim, config, out: Path, args, resume_state=None, *, rerun: bool = True) -> int:
-    """Run (or only assemble) and write the outputs, the manifest last."""
-    from davinci_fluids.io.output import write_run
-
-    started = time.perf_counter()
-    failure = None
-    try:
-        if not rerun:  # the loop had finished: rebuild the outputs from its checkpoint
-            sim.state = resume_state
-            ds = sim.dataset()
-        elif resume_state is not None:
-            ds = sim.run(resume=resume_state)
-        else:
-            ds = sim.run()
-    except SimulationError as exc:
-        failure = exc
-        ds = sim.dataset()
-    summary, analysis_error = _summary(ds, config)
-    write_run(ds, out, summary, figures=config.output.figures)
-    elapsed = time.perf_counter() - started
-    status = ds.attrs.get("status", "complete")
-    if failure is not None:
-        print(
-            _one_line(
-                f"davinci: error: {failure}; outputs up to t = {float(ds.time[-1]):.6g} s in {out}"
-            ),
-            file=sys.stderr,
-        )
-        return 1
-    if status == "interrupted":
-        print(
-            f"davinci: interrupted at t = {float(ds.time[-1]):.6g} s; snapshots so far in {out}; continue with: davinci run --resume {out}",
-            file=sys.stderr,
-        )
-        return 130
-    if analysis_error is not None:
-        print(f"davinci: warning: the growth fits failed ({analysis_error}); the results are in "
-              f"{out}", file=sys.stderr)  # fmt: skip
-    if not args.quiet:
-        _print_summary(ds, out, elapsed)
-    return 0
-
-
-def _run(args) -> int:
-    from davinci_fluids.api import build_simulation
-    from davinci_fluids.io.config import config_to_toml
-    from davinci_fluids.io.output import atomic_write_text
-    from davinci_fluids.io.rundir import (
-        RunLock,
-        clear_previous_run,
-        holds_run,
-        prepare_directory,
-        remove_stale_temporaries,
-    )
-    from davinci_fluids.simulation.checkpoint import CHECKPOINT_NAME
-
-    if args.resume:
-        if args.config or args.overrides:
-            raise ConfigError(
-                "--resume", "takes the config from DIR/config.toml; do not pass CONFIG or --set"
-            )
-        return _resume(args)
-    config = _load(args.config, args.overrides)
-    out = Path(args.out or config.output.dir)
-    # every object is built (and every profile evaluated) before anything on disk is touched
-    sim = build_simulation(
-        config, checkpoint_dir=out, progress=False if args.quiet else None, **_limits(args)
-    )
-    prepare_directory(out)
-    with RunLock(out):
-        remove_stale_temporaries(out)  # a killed writer's leftovers (we hold the lock)
-        present = holds_run(out)
-        if present and not args.overwrite:
-            if CHECKPOINT_NAME in present:
-                raise ConfigError(
-                    "--out",
-                    f"{out} holds an unfinished run's checkpoint; continue it with --resume {out} or pass --overwrite",
-                )
-            raise ConfigError(
-                "--out", f"{out} holds another run ({', '.join(present)}); pass --overwrite to "
-                "replace it, or choose another --out",
-            )  # fmt: skip
-        if args.overwrite:
-            clear_previous_run(out)
-        stored = out / CONFIG_NAME
-        own = args.config is not None and stored.exists() and stored.samefile(args.config)
-        if own and args.overrides:
-            raise ConfigError(
-                "--set", f"the config is {stored} itself, which keeps the run's config and is "
-                "never rewritten; copy it elsewhere, or choose another --out",
-            )  # fmt: skip
-        if not own:  # the user's own config file is never rewritten
-            atomic_write_text(stored, config_to_toml(config))
-        return _finish(sim, config, out, args)
-
-
-def _resume(args) -> int:
-    from davinci_fluids.api import build_simulation, input_hashes
-    from davinci_fluids.io.config import config_to_toml, load_config
-    from davinci_fluids.io.rundir import RunLock, read_manifest, remove_stale_temporaries
-    from davinci_fluids.simulation.checkpoint import CHECKPOINT_NAME, read_checkpoint
-
-    out = Path(args.resume)
-    if not out.is_dir():
-        raise ConfigError("--resume", f"{out} is not a run directory")
-    with RunLock(out):
-        remove_stale_temporaries(out)  # a killed writer's leftovers (we hold the lock)
-        if not (out / CHECKPOINT_NAME).exists():
-            manifest = read_manifest(out)
-            problems = manifest.verify(out) if manifest is not None else ["no manifest"]
-            if manifest is not None and not problems:
-                if manifest.status == "complete":
-                    print(f"{out}: run already complete", file=sys.stderr)
-                    return 0
-                print(f"davinci: error: the run in {out} failed; nothing to resume",
-                      file=sys.stderr)  # fmt: skip
-                return 1
-            raise ConfigError(
-                "--resume", f"{out} holds no checkpoint and no complete run ({'; '.join(problems)});"
-                " start it again with --overwrite",
-            )  # fmt: skip
-        checkpoint = read_checkpoint(out)
-        config = load_config(out / CONFIG_NAME)
-        if config_to_toml(config) != checkpoint.config:
-            raise ConfigError(
-                "--resume", f"{out / CONFIG_NAME} changed since the run started "
-                f"({_config_changes(checkpoint.config, config_to_toml(config))}); restore it, or "
-                "start again with --overwrite",
-            )  # fmt: skip
-        hashes = input_hashes(config)
-        for key in sorted(set(hashes) | set(checkpoint.inputs)):
-            if hashes.get(key) != checkpoint.inputs.get(key):
-                raise ConfigError(
-                    "--resume", f"the file of {key} changed since the run started; restore it, "
-                    "or start again with --overwrite",
-                )  # fmt: skip
-        sim = build_simulation(
-            config, checkpoint_dir=out, progress=False if args.quiet else None, **_limits(args)
-        )
-        if sim.__class__.__name__ == "FrontTrackingSimulation":
-            raise ConfigError("--resume", "front-tracking runs have no checkpoints; run again")
-        state = checkpoint.state
-        sim.check_resumable(state)
-        return _finish(sim, config, out, args, state, rerun=state.status != "complete")
-
-
-def _print_summary(ds, out: Path, elapsed: float) -> None:
-    import json
-
-    summary = json.loads((out / "summary.json").read_text())
-    print(
-        f"davinci: {ds.attrs.get('method')} run to t = {float(ds.time[-1]):.6g} s in {elapsed:.1f} s -> {out}/"
-    )
-    if summary.get("steps"):  # a kind whose steps are certified reports them
-        gap, tol = summary["max_step_gap"], summary["tolerance"]
-        # a solver may certify a step on an absolute target (the plane: tolerance times the
-        # step's energy scale), where the relative gap can exceed the tolerance
-        bound = f"<= tolerance {tol:.0e}" if gap <= tol else (
-            f"(each within tolerance {tol:.0e} of its step's energy scale)")  # fmt: skip
-        print(
-            f"  {summary['steps']} steps, every one certified: max relative gap {gap:.2e} "
-            f"{bound} ({summary['mean_iterations']:.0f} iterations per step on average)"
-        )
-    if _number(summary.get("mass_drift")):  # a compressible run reports its budgets
-        print(f"  mass drift {summary['mass_drift']:.2e}, {len(summary['plugs'])} plugs "
-              "tracked (plugs.csv)")  # fmt: skip
-    for p in summary["plugs"]:
-        for line in growth_fit_lines(p):
-            print(line)
-
-
-def growth_fit_lines(p: dict) -> list[str]:
-    """The summary lines of one growth fit: the fit with its uncertainty and window, the law,
-    and the verdict (a warning line when the fit disagrees with the law)."""
-    if not _number(p.get("fit_prefactor")) or not _number(p.get("fit_exponent")):
-        return []  # no fit to show (written as null in summary.json)
-    t0, t1 = p["fit_time_range"]
-    fit = f"({p['fit_prefactor']:.4g} ± {p.get('fit_prefactor_error', float('nan')):.2g}) t^({p['fit_exponent']:.4f} ± {p.get('fit_exponent_error', float('nan')):.2g})"
-    lines = [f"  plug {p['plug_id']} ({p['kind']}): {p['size']} ~ {fit}, "
-             f"t in [{t0:.3g}, {t1:.3g}], {p['fit_points']} points, window ends at: "
-             f"{p.get('window_end', '?')}"]  # fmt: skip
-    status = p.get("law_status")
-    if _number(p.get("analytic_prefactor")) and _number(p.get("analytic_exponent")):
-        law = f"{p['analytic_prefactor']:.4g} t^{p['analytic_exponent']:.4f}"
-        if _number(p.get("prefactor_at_analytic_exponent")):
-            law += (f"; fitted at that exponent: {p['prefactor_at_analytic_exponent']:.4g}"
-                    f" ± {p['prefactor_at_analytic_exponent_error']:.2g}")  # fmt: skip
-        lines.append(f"    analytic {law}: {status}")
-    elif _number(p.get("analytic_exponent")):
-        lines.append(f"    analytic exponent {p['analytic_exponent']:.4f}: {status}")
-    else:
-        lines.append(f"    no analytic law: {p.get('law_note')}")
-    if status == "disagrees":
-        lines.append(f"    warning: the fit disagrees with the law: {p.get('law_note')}")
-    return lines
-
-
-def _number(value) -> bool:
-    return isinstance(value, int | float) and not isinstance(value, bool)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -401,16 +270,22 @@ def main(argv: list[str] | None = None) -> int:
                 return _validate(args)
             if args.command == "info":
                 return _info(args)
-            return _run(args)
+            if args.command == "sweep":
+                return _sweep(args)
+            if args.command == "init":
+                return _init(args)
+            if args.command == "plot":
+                return _plot(args)
+            return run_command(args)
     except ConfigError as exc:
         if args.debug:
             raise
-        print(f"davinci: error: {_one_line(exc)}", file=sys.stderr)
+        print(f"davinci: error: {one_line(exc)}", file=sys.stderr)
         return 2
     except DavinciError as exc:
         if args.debug:
             raise
-        print(f"davinci: error: {_one_line(exc)}", file=sys.stderr)
+        print(f"davinci: error: {one_line(exc)}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         print("davinci: interrupted", file=sys.stderr)
@@ -419,24 +294,17 @@ def main(argv: list[str] | None = None) -> int:
         if args.debug:
             raise
         where = f"{exc.filename}: " if exc.filename else ""
-        print(f"davinci: error: {_one_line(f'{where}{exc.strerror or exc}')}", file=sys.stderr)
+        print(f"davinci: error: {one_line(f'{where}{exc.strerror or exc}')}", file=sys.stderr)
         return 1
     except Exception as exc:  # noqa: BLE001 - the promise is one line, never a traceback
         if args.debug:
             raise
-        print(f"davinci: error: internal error ({type(exc).__name__}: {_one_line(exc)}); rerun "
+        print(f"davinci: error: internal error ({type(exc).__name__}: {one_line(exc)}); rerun "
               "with --debug for the traceback", file=sys.stderr)  # fmt: skip
         return 1
     finally:
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
-
-
-def _one_line(message: object) -> str:
-    """The message with control characters escaped: a key or a path from the user may hold a
-    newline, and an error is one line."""
-    text = str(message)
-    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
 
 
 def _terminate_as_interrupt():

@@ -66,7 +66,7 @@ def test_validate(tmp_path):
 BAD = {
     "unknown key": (
         "[material]\ndensty = 1.0\n",
-        "material.densty: unknown key; allowed keys here: density, friction, normal_stress",
+        "material.densty: unknown key; allowed keys here: density, friction, lithostatic, normal_stress",
     ),
     "unknown table": ("[materials]\ndensity = 1.0\n", "materials: unknown key"),
     "negative density": ("[material]\ndensity = -1.0\n", "material.density"),

@@ -5,8 +5,8 @@ from pathlib import Path
 import pytest
 
 from davinci_fluids.api import run
-from davinci_fluids.cli import _default_config_text
 from davinci_fluids.io.config import load_config
+from davinci_fluids.runs import default_config_text
 
 pytestmark = pytest.mark.exact
 
@@ -15,7 +15,7 @@ EXAMPLES = sorted((Path(__file__).parents[2] / "examples").glob("*.toml"))
 
 def test_builtin_default_is_the_shipped_example():
     shipped = (Path(__file__).parents[2] / "examples" / "paper_parabola.toml").read_text()
-    assert _default_config_text() == shipped
+    assert default_config_text() == shipped
 
 
 @pytest.mark.parametrize("path", EXAMPLES, ids=lambda p: p.stem)

@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from cf_helpers import undescribed
 
 # The package is being restructured: its entry points are imported here only, so that a move
 # is a one-place edit.
@@ -62,6 +63,8 @@ def _store(out: Path, ref: Path) -> None:
 def test_config_reproduces_stored_outputs(config_path, tmp_path, request):
     out = tmp_path / "out"
     run(load_config(config_path), out_dir=out)
+    # every variable and coordinate says what it is (CF conventions, issue 12)
+    assert undescribed(out / "result.nc") == [], config_path.name
     ref = DATA_DIR / config_path.stem
     if request.config.getoption("--regen-regression", default=False):
         _store(out, ref)

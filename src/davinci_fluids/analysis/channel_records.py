@@ -27,23 +27,23 @@ from davinci_fluids.analysis.plugs import (
 #: how plugs are told apart, written as the Dataset's ``plug_tolerance`` attribute
 PLUG_TOLERANCE_RULE = "2*N*eps*max|u| (rounding bound of the kernel's local sums)"
 
-#: plugs.csv columns, with units
+#: plugs.csv columns: (units, long_name)
 PLUG_COLUMNS = {
-    "time": "s",
-    "plug_id": "1",
-    "left": "m",
-    "right": "m",
-    "width": "m",
-    "cells": "1",
-    "velocity": "m s-1",
-    "mass": "kg m-2",
-    "friction_force": "Pa",
-    "acceleration": "m s-2",
-    "at_wall": "1",
-    "boundary_speed_left": "m s-1",
-    "boundary_speed_right": "m s-1",
-    "psi_speed_left": "m s-1",
-    "psi_speed_right": "m s-1",
+    "time": ("s", "time of the snapshot"),
+    "plug_id": ("1", "persistent plug id"),
+    "left": ("m", "left edge of the plug (sub-cell, from the outer field)"),
+    "right": ("m", "right edge of the plug (sub-cell, from the outer field)"),
+    "width": ("m", "plug width right - left"),
+    "cells": ("1", "number of cells in the plug"),
+    "velocity": ("m s-1", "plug velocity V"),
+    "mass": ("kg m-2", "plug mass per unit area"),
+    "friction_force": ("Pa", "net friction force on the plug per unit area"),
+    "acceleration": ("m s-2", "plug acceleration dV/dt"),
+    "at_wall": ("1", "1 if the plug touches a wall"),
+    "boundary_speed_left": ("m s-1", "speed of the left edge, from the edge positions"),
+    "boundary_speed_right": ("m s-1", "speed of the right edge, from the edge positions"),
+    "psi_speed_left": ("m s-1", "speed of the left edge from psi (THEORY.md 2.3)"),
+    "psi_speed_right": ("m s-1", "speed of the right edge from psi (THEORY.md 2.3)"),
 }
 
 
@@ -196,16 +196,18 @@ def add_psi_speeds(
 
 def records_to_variables(
     rows: list[dict[str, float]],
-    columns: dict[str, str] = PLUG_COLUMNS,
+    columns: dict[str, tuple[str, str]] = PLUG_COLUMNS,
     integer_columns: tuple[str, ...] = ("plug_id", "cells", "at_wall"),
 ) -> dict[str, xr.DataArray]:
     """The plug table as Dataset variables ``plug_<column>`` on dimension ``plug_record``."""
     out = {}
-    for col, units in columns.items():
+    for col, (units, long_name) in columns.items():
         values = np.array([r.get(col, np.nan) for r in rows], dtype=float)
         if col in integer_columns:
             values = values.astype(np.int64)
-        out[f"plug_{col}"] = xr.DataArray(values, dims=("plug_record",), attrs={"units": units})
+        out[f"plug_{col}"] = xr.DataArray(
+            values, dims=("plug_record",), attrs={"units": units, "long_name": long_name}
+        )
     return out
 
 

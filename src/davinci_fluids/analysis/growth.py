@@ -34,7 +34,7 @@ The laws (THEORY.md §2.4, §4.2; docs/axisymmetric.md):
 - free end, slope s: w = (2γσ t/(ρ|s|))^{1/2};
 - wall held plug: a frictional wall at rest relative to the material next to it
   (V_w = v₀(x_w), constant), with the outer flow v₀ + a t, a = g + sign(v₀')(γσ)'/ρ: the
-  plug rides with the wall and its edge is where v₀ + a t = V_w, so w = |a|t/|v₀'| for a
+  plug rides with the wall and its edge is where v₀ + a t = V_w, so w = abs(a) t / abs(v₀') for a
   linear v₀ near the wall, when a has the sign that moves the edge into the flow and the
   wall can hold the plug (γ_w ≥ γ);
 - round pipe axis, v₀ ≈ U − k r²: R = (2γp t/(ρk))^{1/3} (the outer flow included);

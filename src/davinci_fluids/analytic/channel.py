@@ -90,7 +90,7 @@ def parabolic_profile(
     alpha: float,
     x0: float,
 ) -> np.ndarray:
-    """The full profile (ParaProfileT): v₀ + g t outside the plug, v_p inside |x| < l_p."""  # fmt: skip
+    """The full profile (ParaProfileT): v₀ + g t outside the plug, v_p inside abs(x) < l_p."""  # fmt: skip
     x = np.asarray(x, dtype=float)
     kw = dict(friction=friction, normal_stress=normal_stress, density=density, alpha=alpha, x0=x0)
     lp = parabolic_half_width(t, **kw)
@@ -127,7 +127,7 @@ def free_end_plug_width(
     """Width of the plug that grows at a free end where v₀ has slope s ≠ 0.
 
     The end layer feels friction from one side only: ρ w ∂ₜv_p = γσ (towards the interior
-    velocity) and v_p = v₀(a) + |s| w + g t give w² = 2γσ t/(ρ|s|), a t^{1/2} law.
+    velocity) and v_p = v₀(a) + abs(s) w + g t give w² = 2γσ t / (ρ abs(s)), a t^{1/2} law.
     """
     t = np.asarray(t, dtype=float)
     return np.sqrt(2.0 * friction * normal_stress * t / (density * abs(slope)))

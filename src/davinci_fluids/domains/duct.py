@@ -83,6 +83,40 @@ def load_mask(path: str | Path) -> np.ndarray:
     return mask.astype(bool)
 
 
+def resample_mask(mask: np.ndarray, cells: tuple[int, int]) -> np.ndarray:
+    """The mask on a grid of ``cells = (nx, ny)`` over the same box: a cell is inside where at
+    least half of its area is covered by inside pixels of the source.
+
+    Source pixels and target cells are rectangles tiling the same box, so the covered share
+    of every target cell is exact: ``Wy @ inside @ Wx.T`` with ``W[i, k]`` the length of the
+    overlap of target interval i and source interval k over the target's length (rational
+    arithmetic in floating point; a share within 1e-12 of one half counts as inside).  A
+    source pixel is inside by the rule of :func:`load_mask` (grey level above one half; a
+    colour's grey level is the mean of its R, G and B), *before* resampling: a grey edge
+    pixel is not a half-inside pixel.  The section so made converges to the source's as the
+    grid is refined: every cell that differs from the source's own rasterisation at its
+    centre straddles the source's edge (tests/domains/test_mask_resampling.py).
+    """
+    source = np.asarray(mask, dtype=bool)
+    nx, ny = (int(c) for c in cells)
+    if source.shape == (ny, nx):
+        return source.copy()
+
+    def weights(n_target: int, n_source: int) -> np.ndarray:
+        # the unit interval cut into n_target and n_source pieces: overlap lengths, in units
+        # of the target piece (n_target * n_source is the common denominator)
+        edges_t = np.arange(n_target + 1) * n_source
+        edges_s = np.arange(n_source + 1) * n_target
+        lo = np.maximum(edges_t[:-1, None], edges_s[None, :-1])
+        hi = np.minimum(edges_t[1:, None], edges_s[None, 1:])
+        return np.clip(hi - lo, 0, None) / n_source
+
+    wy = weights(ny, source.shape[0])
+    wx = weights(nx, source.shape[1])
+    share = wy @ source.astype(float) @ wx.T
+    return share >= 0.5 - 1e-12
+
+
 @dataclass(frozen=True)
 class Duct:
     """A duct cross-section on a uniform grid.

@@ -7,6 +7,9 @@ is ``docs/config.md``.
 
 from __future__ import annotations
 
+import ast
+import keyword
+import math
 import tomllib
 from collections.abc import Sequence
 from pathlib import Path
@@ -24,6 +27,7 @@ from pydantic import (
 
 from davinci_fluids._toml import dumps as toml_dumps
 from davinci_fluids.errors import ConfigError
+from davinci_fluids.model.profiles import ALLOWED_FUNCTIONS, CONSTANTS
 
 Number = float
 ProfileValue = float | str
@@ -63,10 +67,30 @@ class _Strict(BaseModel):
         return value
 
 
+class LithostaticConfig(_Strict):
+    """The channel's normal stress as the weight of the material above plus a surcharge:
+    σ_xx(x) = P₀ + g_n ∫ ρ dx' from x to the free surface (model.material.lithostatic_stress)."""
+
+    gravity: float = Field(gt=0, allow_inf_nan=False,
+                           description="g_n > 0 [m s-2], gravity across the layer, towards x")  # fmt: skip
+    surcharge: float = Field(0.0, ge=0, allow_inf_nan=False, description="P₀ >= 0 [Pa]")
+    surface: Literal["left", "right"] = Field(
+        "right", description="the end of the channel that is the free surface (top)"
+    )
+
+
 class MaterialConfig(_Strict):
     density: ProfileValue = Field(1.0, description="ρ [kg m-3]: number or expression in x")
     friction: float = Field(1.0, ge=0, allow_inf_nan=False, description="γ >= 0")
     normal_stress: ProfileValue = Field(1.0, description="σ_xx [Pa]: number or expression in x")
+    lithostatic: LithostaticConfig | None = None
+
+    @model_validator(mode="after")
+    def _one_load(self) -> MaterialConfig:
+        if self.lithostatic is not None and "normal_stress" in self.model_fields_set:
+            raise _KeyedError("material.normal_stress", "not with [material.lithostatic], "
+                              "which computes the normal stress from the density; give one")  # fmt: skip
+        return self
 
 
 class ForcingConfig(_Strict):
@@ -286,6 +310,101 @@ class Config(_Strict):
     initial: InitialConfig = InitialConfig()
     run: RunConfig = RunConfig()
     output: OutputConfig = OutputConfig()
+    parameters: dict[str, float] = Field(
+        default_factory=dict,
+        description="named numbers the expressions may use, e.g. rho0 = 1.5 then "
+        "normal_stress = 'P0 + rho0*g*(H - x)' (inline_parameters)",
+    )
+
+    @field_validator("parameters", mode="before")
+    @classmethod
+    def _parameter_names(cls, value: Any) -> Any:
+        if not isinstance(value, dict):
+            return value
+        for name, number in value.items():
+            if not isinstance(name, str) or not name.isidentifier() or keyword.iskeyword(name):
+                raise _KeyedError(f"parameters.{name}", "a parameter name is a plain name "
+                                  "such as rho0 (letters, digits, _; not a keyword)")  # fmt: skip
+            if name in RESERVED_NAMES:
+                raise _KeyedError(f"parameters.{name}", f"{name!r} is a coordinate, a constant "
+                                  "or a function of the expressions; choose another name")  # fmt: skip
+            if (
+                isinstance(number, bool)
+                or not isinstance(number, int | float)
+                or not (math.isfinite(number))
+            ):
+                raise _KeyedError(f"parameters.{name}", f"must be a finite number, got {number!r}")
+        return value
+
+
+#: names a parameter may not take: the expressions' variables, constants and functions
+RESERVED_NAMES = frozenset({"x", "y", "r", "t", "rho", *CONSTANTS, *ALLOWED_FUNCTIONS})
+
+
+def _admits_text_and_number(annotation: Any) -> bool:
+    """A profile field: its type admits both a number and a text (ProfileValue, alone or in a
+    list or tuple), unlike a name (``kind``, ``dir``) or a number."""
+    args: set[Any] = set()
+
+    def walk(a: Any) -> None:
+        args.add(a)
+        for sub in getattr(a, "__args__", ()):
+            walk(sub)
+
+    walk(annotation)
+    return str in args and float in args
+
+
+def _inlined(value: Any, parameters: dict[str, float]) -> Any:
+    """An expression with every parameter name replaced by its number (lists item by item);
+    numbers, and text that is not an expression, are left as they are."""
+    if isinstance(value, list | tuple):
+        return type(value)(_inlined(v, parameters) for v in value)
+    if not isinstance(value, str):
+        return value
+    try:
+        tree = ast.parse(value.strip(), mode="eval")
+    except (SyntaxError, ValueError, RecursionError, MemoryError):
+        return value  # the profile reports it, with its key
+    if not any(isinstance(n, ast.Name) and n.id in parameters for n in ast.walk(tree)):
+        return value
+
+    class Substitute(ast.NodeTransformer):
+        def visit_Name(self, node: ast.Name) -> ast.expr:
+            if node.id not in parameters:
+                return node
+            # parsed from its repr, so a negative number is a unary minus that unparse
+            # parenthesises where precedence needs it (x**(-1.5))
+            return ast.parse(repr(float(parameters[node.id])), mode="eval").body
+
+    return ast.unparse(Substitute().visit(tree))
+
+
+def inline_parameters(config: Config) -> Config:
+    """The config with ``[parameters]`` substituted into every profile expression.
+
+    The config as written (with the names) is what a run stores and resumes from; the
+    model is built from this one, so the names reach no solver.  A profile field is one whose
+    type admits a number and a text (:func:`_admits_text_and_number`).
+    """
+    if not config.parameters:
+        return config
+
+    def walk(model: BaseModel) -> dict[str, Any]:
+        changes: dict[str, Any] = {}
+        for name, field in type(model).model_fields.items():
+            value = getattr(model, name)
+            if isinstance(value, BaseModel):
+                sub = walk(value)
+                if sub:
+                    changes[name] = value.model_copy(update=sub)
+            elif _admits_text_and_number(field.annotation):
+                new = _inlined(value, config.parameters)
+                if new != value:
+                    changes[name] = new
+        return changes
+
+    return config.model_copy(update=walk(config))
 
 
 def _allowed_keys(model: type[BaseModel], loc: tuple) -> list[str]:
@@ -354,7 +473,14 @@ def _check_one_wall(config: Config, kind: str, where: str) -> None:
         raise _KeyedError("walls", f"a {kind} has one wall{where}: give type/friction/velocity")
 
 
+def _no_lithostatic(config: Config, kind: str) -> None:
+    if getattr(config.material, "lithostatic", None) is not None:
+        raise _KeyedError("material.lithostatic", f"a load across a channel's layer; a {kind} "
+                          "takes its lateral stress as material.normal_stress")  # fmt: skip
+
+
 def check_pipe(config: Config) -> None:
+    _no_lithostatic(config, "pipe")
     check_exact(config)
     _check_one_wall(config, "pipe", ", at r = radius")
     if config.walls.type == "periodic":
@@ -362,6 +488,7 @@ def check_pipe(config: Config) -> None:
 
 
 def check_duct(config: Config) -> None:
+    _no_lithostatic(config, "duct")
     _check_one_wall(config, "duct", "")
     if config.walls.type == "periodic":
         raise _KeyedError(
@@ -498,5 +625,9 @@ def load_config(path: str | Path, overrides: Sequence[str] = ()) -> Config:
 
 
 def config_to_toml(config: Config) -> str:
-    """Serialise a config as TOML (stored in outputs for provenance and resuming)."""
-    return toml_dumps(config.model_dump())
+    """Serialise a config as TOML (stored in outputs for provenance and resuming); an empty
+    ``[parameters]`` table is left out."""
+    data = config.model_dump()
+    if not data.get("parameters"):
+        data.pop("parameters", None)
+    return toml_dumps(data)

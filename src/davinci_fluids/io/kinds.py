@@ -10,6 +10,7 @@ ones).
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from typing import Any
 
@@ -19,7 +20,7 @@ from davinci_fluids._version import __version__
 from davinci_fluids.analysis.growth import End, fit_growth, fit_growth_2d
 from davinci_fluids.analysis.section_records import plug_records
 from davinci_fluids.domains import Channel, Duct, Wall
-from davinci_fluids.domains.duct import load_mask
+from davinci_fluids.domains.duct import load_mask, resample_mask
 from davinci_fluids.errors import ConfigError
 from davinci_fluids.io.config import (
     DEFAULT_DUCT_CELLS,
@@ -30,9 +31,10 @@ from davinci_fluids.io.config import (
     check_duct,
     check_exact,
     check_pipe,
+    inline_parameters,
 )
 from davinci_fluids.io.registry import Built, Kind, kind_of, register_kind
-from davinci_fluids.model.material import DaVinciMaterial, Forcing
+from davinci_fluids.model.material import DaVinciMaterial, Forcing, lithostatic_stress
 from davinci_fluids.model.profiles import as_profile
 from davinci_fluids.solvers.channel_grid import ChannelGridSolver
 from davinci_fluids.solvers.duct import DuctSolver
@@ -44,8 +46,16 @@ def _wall(cfg, side: str) -> Wall:
 
 def _model(config: Config, coords: tuple[str, ...]) -> tuple[DaVinciMaterial, Forcing]:
     m = config.material
+    normal_stress = m.normal_stress
+    if m.lithostatic is not None:  # the weight above plus a surcharge (a channel's layer)
+        load = m.lithostatic
+        a, b = config.geometry.x
+        normal_stress = lithostatic_stress(
+            as_profile(m.density, coords, "material.density"), surface=b if load.surface ==
+            "right" else a, gravity=load.gravity, surcharge=load.surcharge,
+        )  # fmt: skip
     material = DaVinciMaterial(
-        density=m.density, normal_stress=m.normal_stress, friction=m.friction,
+        density=m.density, normal_stress=normal_stress, friction=m.friction,
         coordinates=coords,
     )  # fmt: skip
     forcing = Forcing(
@@ -187,13 +197,11 @@ def build_duct_domain(config: Config) -> Duct:
     if g.shape == "annulus":
         return Duct.annulus(g.radius, g.inner_radius, cells, center=center, wall=wall)
     mask = load_mask(g.mask)
+    duct = Duct.from_mask(g.mask, g.x or (0.0, 1.0), g.y or (0.0, 1.0), wall=wall)
     if g.cells is not None and cells != (mask.shape[1], mask.shape[0]):
-        raise ConfigError(
-            "geometry.cells",
-            f"the mask {g.mask} has [nx, ny] = [{mask.shape[1]}, {mask.shape[0]}] cells, "
-            f"got {list(cells)} (leave cells out for a mask)",
-        )
-    return Duct.from_mask(g.mask, g.x or (0.0, 1.0), g.y or (0.0, 1.0), wall=wall)
+        # the image resampled to the grid asked for (the area rule of resample_mask)
+        duct = dataclasses.replace(duct, mask=resample_mask(mask, cells))
+    return duct
 
 
 def build_duct(config: Config) -> Built:
@@ -256,5 +264,17 @@ register_kind(Kind("duct", DuctGeometry, build_duct, "1 - x**2 - y**2", check_du
 
 # the plane registers itself beside the built-ins (its own schema and builder)
 import davinci_fluids.io.plane_kind  # noqa: E402, F401
+
+
+def summarize(ds, config: Config) -> dict[str, Any]:
+    """summary.json of a run of any registered kind: growth-law fits per plug, with the
+    analytic values where they exist (``[parameters]`` substituted first)."""
+    config = inline_parameters(config)
+    kind = kind_of(config)
+    if kind.summarize is None:
+        return {"method": ds.attrs.get("method"), "status": ds.attrs.get("status"),
+                "t_end": float(ds.time.values[-1]), "plugs": [], "version": __version__}  # fmt: skip
+    return kind.summarize(ds, config)
+
 
 __all__ = ["build_channel", "build_duct", "build_duct_domain", "build_pipe"]

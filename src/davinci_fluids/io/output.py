@@ -55,9 +55,32 @@ def atomic_write_text(path: Path, text: str) -> None:
     atomic_write(path, lambda p: p.write_text(text, encoding="utf-8"))
 
 
+#: variables of at least this many values are written compressed
+COMPRESS_FROM = 1 << 14
+
+
 def write_netcdf(ds: xr.Dataset, path: Path) -> None:
-    """result.nc through xarray's h5netcdf engine (NetCDF-4), built in memory first."""
-    data = ds.to_netcdf(engine="h5netcdf")
+    """result.nc through xarray's h5netcdf engine (NetCDF-4), built in memory first.
+
+    The Dataset is in memory, so no dask scheduler is needed to write it; one is pinned
+    because under a ``dask.distributed`` client (a sweep's worker, a user's notebook) xarray
+    would otherwise take a distributed lock named after the in-memory target, which the
+    scheduler does not know ("Semaphore or Lock ... not known").
+    """
+    # large variables (maps over many snapshots) are compressed, losslessly: gzip level 1
+    # with the byte shuffle, which costs little time and halves a smooth field's size
+    encoding = {
+        name: {"zlib": True, "complevel": 1, "shuffle": True}
+        for name, var in ds.data_vars.items()
+        if var.size >= COMPRESS_FROM and var.dtype.kind in "fiu"
+    }
+    try:
+        import dask
+    except ImportError:  # pragma: no cover - dask is a dependency
+        data = ds.to_netcdf(engine="h5netcdf", encoding=encoding)
+    else:
+        with dask.config.set(scheduler="synchronous"):
+            data = ds.to_netcdf(engine="h5netcdf", encoding=encoding)
     atomic_write(path, lambda p: p.write_bytes(data))
 
 
@@ -108,6 +131,12 @@ def write_outputs(
     written.append(out / "result.nc")
     atomic_write_text(out / "plugs.csv", plug_table_csv(ds))
     written.append(out / "plugs.csv")
+    if figures:
+        from davinci_fluids.plotting import skipped_figures
+
+        skipped = skipped_figures(ds, summary["plugs"])
+        if skipped:
+            summary = {**summary, "figures_skipped": skipped}
     atomic_write_text(
         out / "summary.json", json.dumps(_finite(summary), indent=2, allow_nan=False) + "\n"
     )

@@ -168,3 +168,47 @@ class Forcing:
             shapes = [np.shape(v) for v in (x, y, z) if v is not None]
             return np.zeros(np.broadcast_shapes(*shapes))
         return self.body_force(**_named(self.coordinates, (x, y, z)), t=t)  # type: ignore[operator]
+
+
+#: Gauss–Legendre nodes per interval of the lithostatic integral (exact for a density that is
+#: a polynomial of degree <= 15 between the evaluation points)
+LITHOSTATIC_ORDER = 8
+
+
+def lithostatic_stress(
+    density: Profile, *, surface: float, gravity: float, surcharge: float = 0.0
+) -> Profile:
+    r"""The normal stress of a granular layer under its own weight, a profile in x [Pa].
+
+    .. math:: \sigma_{xx}(x) = P_0 + g_n \int_{\min(x, x_s)}^{\max(x, x_s)} \rho(x')\,dx'
+
+    the weight per unit area of the material between x and the free surface x_s (a channel
+    end) plus the surcharge P₀ on that surface: the loading of a layer of grains under gravity
+    g_n across it (THEORY.md §2.2 leaves σ_xx to the user; this is the common choice of the
+    discrete-layer codes).  The integral is composite Gauss–Legendre with
+    :data:`LITHOSTATIC_ORDER` nodes between consecutive evaluation points, so it is exact to
+    rounding for a density that is polynomial there, and the stress is monotone away from the
+    surface for any positive density.
+
+    Parameters
+    ----------
+    density : the density profile ρ(x) [kg m⁻³] (variables ``("x",)``).
+    surface : x_s [m], the free surface.
+    gravity : g_n > 0 [m s⁻²], gravity across the layer.
+    surcharge : P₀ >= 0 [Pa].
+    """
+    nodes, weights = np.polynomial.legendre.leggauss(LITHOSTATIC_ORDER)
+
+    def sigma(x: np.ndarray) -> np.ndarray:
+        x = np.asarray(x, dtype=float)
+        points = np.unique(np.append(x.ravel(), surface))
+        lo, hi = points[:-1], points[1:]
+        mid, half = (lo + hi) / 2, (hi - lo) / 2
+        rho = density(x=mid[:, None] + half[:, None] * nodes[None, :])
+        running = np.concatenate([[0.0], np.cumsum((rho * weights).sum(axis=1) * half)])
+        at_x = running[np.searchsorted(points, x)]
+        at_surface = running[np.searchsorted(points, surface)]
+        above = np.where(x <= surface, at_surface - at_x, at_x - at_surface)  # ∫ from x to x_s
+        return surcharge + gravity * above
+
+    return Profile(sigma, ("x",), "material.lithostatic")

@@ -4,8 +4,12 @@
 - :func:`plot_plug_growth`: plug size against time with the fitted and analytic laws;
 - :func:`plot_plane_maps`, :func:`plot_plane_budgets`: a plane run's density and speed
   maps and its budgets (:mod:`davinci_fluids.plotting.plane`);
-- :func:`figure_files`: the files a run writes (``profiles.png`` or ``velocity_maps.png``,
-  and ``plug_growth.png``; a plane run ``plane_maps.png`` and ``plane_budgets.png``).
+- :func:`plot_plug_diagram` (a channel's plugs in x and t), :func:`plot_flow_rate` (a duct's
+  Q(t));
+- :func:`figure_files`: the files a run writes (``profiles.png`` and ``plug_diagram.png``, or
+  ``velocity_maps.png`` and ``flow_rate.png``, and ``plug_growth.png`` where a plug grew from
+  an extremum (:func:`skipped_figures` says when not); a plane run ``plane_maps.png`` and
+  ``plane_budgets.png``).
 
 Every function takes ``ax=`` and returns the :class:`~matplotlib.figure.Figure`; none sets a
 matplotlib backend (figures are built without pyplot), so a notebook's inline backend keeps
@@ -21,14 +25,19 @@ from typing import Any
 import xarray as xr
 from matplotlib.figure import Figure
 
-from davinci_fluids.plotting.maps import plot_plug_growth_2d, plot_velocity_maps
+from davinci_fluids.plotting.maps import plot_flow_rate, plot_plug_growth_2d, plot_velocity_maps
 from davinci_fluids.plotting.plane import (
     is_plane,
     plot_plane_budgets,
     plot_plane_field,
     plot_plane_maps,
 )
-from davinci_fluids.plotting.profiles import plot_growth, plot_profiles
+from davinci_fluids.plotting.profiles import (
+    plot_growth,
+    plot_plug_diagram,
+    plot_profiles,
+    readable_log_axes,
+)
 
 
 def spatial_dims(ds: xr.Dataset) -> int:
@@ -69,14 +78,29 @@ def figure_files(ds: xr.Dataset, fits: list[dict]) -> dict[str, Callable[[Path],
     velocity = {1: "profiles.png", 2: "velocity_maps.png"}.get(spatial_dims(ds))
     if velocity is None:
         return {}
-    return {
-        velocity: lambda p: plot_velocity(ds, p),
-        "plug_growth.png": lambda p: plot_plug_growth(ds, fits, p),
-    }
+    files = {velocity: lambda p: plot_velocity(ds, p)}
+    if fits:  # no empty figure: nothing grew from an extremum (skipped_figures says so)
+        files["plug_growth.png"] = lambda p: plot_plug_growth(ds, fits, p)
+    if spatial_dims(ds) == 1 and ds.sizes.get("plug_record", 0):
+        files["plug_diagram.png"] = lambda p: plot_plug_diagram(ds, p)
+    if spatial_dims(ds) == 2:
+        files["flow_rate.png"] = lambda p: plot_flow_rate(ds, p)
+    return files
+
+
+def skipped_figures(ds: xr.Dataset, fits: list[dict]) -> dict[str, str]:
+    """The figures :func:`figure_files` leaves out, with the reason (written to
+    summary.json and printed by the command line)."""
+    if is_plane(ds) or "velocity" not in ds or "plug_time" not in ds or fits:
+        return {}
+    return {"plug_growth.png": "no plug grew from an extremum (no growth fit to draw)"}
 
 
 __all__ = [
     "figure_files",
+    "plot_flow_rate",
+    "plot_plug_diagram",
+    "skipped_figures",
     "plot_growth",
     "plot_plane_budgets",
     "plot_plane_field",
@@ -86,5 +110,6 @@ __all__ = [
     "plot_profiles",
     "plot_velocity",
     "plot_velocity_maps",
+    "readable_log_axes",
     "spatial_dims",
 ]

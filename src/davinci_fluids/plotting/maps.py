@@ -13,7 +13,7 @@ import xarray as xr
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
-from davinci_fluids.plotting.profiles import _figure, _finish
+from davinci_fluids.plotting.profiles import _figure, _finish, readable_log_axes
 
 
 def plot_velocity_maps(
@@ -25,9 +25,11 @@ def plot_velocity_maps(
 ) -> Figure:
     """Velocity maps at ``panels`` times with every plug's outline (plug regions).
 
-    Each panel has its own colour scale (the flow accelerates under gravity); plugs are
-    outlined in white, and stagnant zones (plugs touching the wall) in black.  ``ax``: one
-    axes per panel (a single axes draws the last time only); returns the figure.
+    All panels share one colour scale (one colour bar), so the panels compare at a glance;
+    plugs are outlined in white, stagnant zones (plugs touching the wall) in black, and cells
+    at rest (v = 0 exactly: a plug held by the wall) hatched; a panel whose whole section is
+    at rest says so ("at rest": a jammed duct).  ``ax``: one axes per panel (a single axes
+    draws the last time only); returns the figure.
     """
     times = ds.time.values
     pick = np.unique(np.linspace(0, times.size - 1, min(panels, times.size)).round().astype(int))
@@ -46,9 +48,21 @@ def plot_velocity_maps(
         fig = given[0].get_figure()
     mask = ds.mask.values.astype(bool)
     ptime = ds.plug_time.values
+    shown = ds.velocity.values[pick][:, mask]
+    vmin, vmax = float(np.nanmin(shown)), float(np.nanmax(shown))
+    if vmin == vmax:  # a uniform field (a section at rest): any scale around it
+        vmin, vmax = vmin - 0.5, vmax + 0.5
     for ax, j in zip(axes[0], pick, strict=True):
         v = ds.velocity.values[j]
-        im = ax.imshow(v, origin="lower", extent=extent, cmap="viridis", interpolation="nearest")
+        im = ax.imshow(v, origin="lower", extent=extent, cmap="viridis", interpolation="nearest",
+                       vmin=vmin, vmax=vmax)  # fmt: skip
+        rest = mask & (v == 0.0)
+        if mask.any() and (rest == mask).all():
+            ax.text(0.5, 0.5, "at rest", transform=ax.transAxes, ha="center", va="center",
+                    fontsize=12, color="w", bbox={"facecolor": "k", "alpha": 0.5})  # fmt: skip
+        elif rest.any():
+            ax.contourf(x, y, rest.astype(float), levels=[0.5, 1.5], colors="none",
+                        hatches=["////"])  # fmt: skip
         ids = ds.plug_id.values[j]
         at_this = np.isclose(ptime, times[j])
         wall_ids = set(ds.plug_plug_id.values[at_this & (ds.plug_touches_wall.values == 1)])
@@ -62,9 +76,26 @@ def plot_velocity_maps(
         ax.set_title(f"t = {times[j]:.4g} s", fontsize=10)
         ax.set_xlabel("x [m]")
         ax.set_aspect("equal")
-        fig.colorbar(im, ax=ax, shrink=0.8, label="v [m/s]")
+    fig.colorbar(im, ax=list(axes[0]), shrink=0.8, label="v [m/s] (one scale for all panels)")
     axes[0][0].set_ylabel("y [m]")
-    fig.suptitle("duct velocity; plug outlines (white: moving plugs, black: at the wall)")
+    fig.suptitle("duct velocity; plug outlines (white: moving, black: at the wall); "
+                 "hatched: at rest")  # fmt: skip
+    return _finish(fig, path)
+
+
+def plot_flow_rate(ds: xr.Dataset, path: str | Path | None = None, *, ax: Axes | None = None
+                   ) -> Figure:  # fmt: skip
+    """The flow rate Q(t) = ∫ v dA over the section [m³ s⁻¹], from the snapshots."""
+    fig, ax = _figure(ax, (6.0, 3.8))
+    mask = ds.mask.values.astype(bool)
+    dx = float(ds.x.values[1] - ds.x.values[0])
+    dy = float(ds.y.values[1] - ds.y.values[0])
+    q = np.array([np.sum(v[mask]) for v in ds.velocity.values]) * dx * dy
+    ax.plot(ds.time.values, q, "o-", ms=3)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("flow rate Q = ∫ v dA [m³/s]")
+    ax.set_title("Flow rate through the section")
+    ax.grid(alpha=0.3)
     return _finish(fig, path)
 
 
@@ -101,6 +132,7 @@ def plot_plug_growth_2d(
                       label=f"analytic {fit['analytic_prefactor']:.3g} t^(1/3)")  # fmt: skip
     if not (others.any() or fitted):
         ax.text(0.5, 0.5, "no plugs", transform=ax.transAxes, ha="center")
+    readable_log_axes(ax)
     ax.set_xlabel("t [s]")
     ax.set_ylabel("equivalent radius sqrt(area/pi) [m]" + (", sub-cell edge" if subcell else ""))
     ax.grid(True, which="both", alpha=0.3)

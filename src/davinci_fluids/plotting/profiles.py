@@ -10,6 +10,8 @@ from __future__ import annotations
 from pathlib import Path
 
 import matplotlib
+import matplotlib.cm
+import matplotlib.colors
 import matplotlib.ticker
 import numpy as np
 import xarray as xr
@@ -31,6 +33,32 @@ def _finish(fig: Figure, path: str | Path | None) -> Figure:
     return fig
 
 
+def readable_log_axes(ax: Axes) -> None:
+    """Tick labels a reader can use on log axes that span less than 2.5 decades, where
+    matplotlib labels one or two powers of ten or none: 2 and 5 times each power (and 3 below
+    1.3 decades) are labelled too, as plain numbers.  Wider axes keep the powers of ten."""
+    for axis, (lo, hi) in ((ax.xaxis, ax.get_xlim()), (ax.yaxis, ax.get_ylim())):
+        if axis.get_scale() != "log" or lo <= 0 or hi <= 0:
+            continue
+        plain = matplotlib.ticker.FuncFormatter(lambda v, _pos: f"{v:g}")
+        decades = np.log10(hi / lo)
+        if decades < 2.5:  # label 2 and 5 (and 3 on short spans) times each power too
+            subs = (2.0, 3.0, 5.0) if decades < 1.3 else (2.0, 5.0)
+            axis.set_minor_locator(matplotlib.ticker.LogLocator(subs=subs))
+            axis.set_minor_formatter(plain)
+            axis.set_major_formatter(plain)
+        else:  # minor labels would collide
+            axis.set_minor_formatter(matplotlib.ticker.NullFormatter())
+
+
+def time_colorbar(fig: Figure, ax: Axes, times: np.ndarray, cmap: str = "viridis") -> None:
+    """A colour bar of the snapshot times the curves are coloured by (in place of a legend
+    entry per curve)."""
+    norm = matplotlib.colors.Normalize(vmin=float(times.min()), vmax=float(times.max()) or 1.0)
+    mappable = matplotlib.cm.ScalarMappable(norm=norm, cmap=cmap)
+    fig.colorbar(mappable, ax=ax, label="t [s]", pad=0.02)
+
+
 def plot_profiles(
     ds: xr.Dataset, path: str | Path | None = None, max_curves: int = 6, *, ax: Axes | None = None
 ) -> Figure:
@@ -43,12 +71,13 @@ def plot_profiles(
         np.linspace(0, times.size - 1, min(max_curves, times.size)).round().astype(int)
     )
     fig, ax = _figure(ax, (7.5, 4.5))
-    colors = matplotlib.colormaps["viridis"](np.linspace(0, 0.9, pick.size))
+    span = float(times[pick].max()) or 1.0
+    colors = matplotlib.colormaps["viridis"](times[pick] / span)  # the time colour bar's
     x = ds.x.values
     ptime = ds.plug_time.values
     for color, j in zip(colors, pick, strict=True):
         v = ds.velocity.values[j]
-        ax.plot(x, v, color=color, lw=1.4, label=f"t = {times[j]:.4g} s")
+        ax.plot(x, v, color=color, lw=1.4)
         sel = np.flatnonzero(np.isclose(ptime, times[j]))
         for k in sel:
             left, right = ds.plug_left.values[k], ds.plug_right.values[k]
@@ -60,7 +89,7 @@ def plot_profiles(
     ax.set_xlabel("r (distance from the pipe axis) [m]" if pipe else "x [m]")
     ax.set_ylabel("velocity v [m/s]")
     ax.set_title("Velocity profiles; shaded: plug regions (thick: plug velocity)")
-    ax.legend(fontsize=8, loc="best")
+    time_colorbar(fig, ax, times[pick])
     return _finish(fig, path)
 
 
@@ -73,34 +102,74 @@ def plot_growth(
     """
     fig, ax = _figure(ax, (6.5, 4.5))
     pid = ds.plug_plug_id.values
-    drawn = 0
-    for entry, color in zip(summary, matplotlib.colormaps["tab10"].colors * 10, strict=False):
-        sel = (pid == entry["plug_id"]) & (ds.plug_time.values > 0)
-        t = ds.plug_time.values[sel]
-        size = ds.plug_width.values[sel] / (2.0 if entry["size"] == "half_width" else 1.0)
-        label = f"plug {entry['plug_id']} ({entry['kind']}, {entry['size'].replace('_', '-')})"
-        ax.loglog(t, size, "o", ms=4, color=color, label=label)
-        t0, t1 = entry["fit_time_range"]
-        tt = np.geomspace(t0, t1, 50)
-        ax.loglog(
-            tt, entry["fit_prefactor"] * tt ** entry["fit_exponent"], "-", color=color,
-            label=f"fit: {entry['fit_prefactor']:.3g} t^{entry['fit_exponent']:.3f}",
-        )  # fmt: skip
-        if entry["analytic_prefactor"] is not None:
-            ax.loglog(
-                tt, entry["analytic_prefactor"] * tt ** entry["analytic_exponent"], "--",
-                color="k", lw=1,
-                label=f"analytic: {entry['analytic_prefactor']:.3g} t^{entry['analytic_exponent']:.3f}",
-            )  # fmt: skip
-        drawn += 1
-    if not drawn:
+    # one colour and one legend entry per family (the plugs of one kind and seed, such as the
+    # two free ends of a symmetric channel); each fit is labelled on its own line
+    families: dict[tuple, list[dict]] = {}
+    for entry in summary:
+        families.setdefault((entry["kind"], entry.get("seed", "")), []).append(entry)
+    analytic_drawn = False
+    for (kind, seed), color in zip(families, matplotlib.colormaps["tab10"].colors * 10,
+                                   strict=False):  # fmt: skip
+        members = families[(kind, seed)]
+        for n, entry in enumerate(members):
+            sel = (pid == entry["plug_id"]) & (ds.plug_time.values > 0)
+            t = ds.plug_time.values[sel]
+            size = ds.plug_width.values[sel] / (2.0 if entry["size"] == "half_width" else 1.0)
+            plural = "s" if len(members) > 1 else ""
+            label = (f"{kind} plug{plural} ({seed.replace('_', ' ')}), "
+                     f"{entry['size'].replace('_', '-')}") if n == 0 else None  # fmt: skip
+            ax.loglog(t, size, "o", ms=4, color=color, label=label, alpha=0.8)
+            t0, t1 = entry["fit_time_range"]
+            tt = np.geomspace(t0, t1, 50)
+            fit = entry["fit_prefactor"] * tt ** entry["fit_exponent"]
+            ax.loglog(tt, fit, "-", color=color)
+            if n == 0 or not np.isclose(entry["fit_exponent"], members[0]["fit_exponent"]):
+                ax.annotate(f"{entry['fit_prefactor']:.3g} t^{entry['fit_exponent']:.3f}",
+                            (tt[-1], fit[-1]), textcoords="offset points", xytext=(4, -10),
+                            fontsize=7, color=color)  # fmt: skip
+            if entry["analytic_prefactor"] is not None:
+                ax.loglog(tt, entry["analytic_prefactor"] * tt ** entry["analytic_exponent"],
+                          "--", color="k", lw=1,
+                          label=None if analytic_drawn else "analytic law")  # fmt: skip
+                analytic_drawn = True
+    drawn = bool(summary)
+    if not drawn:  # figure_files skips this figure then; drawn on request, it says why
         ax.text(0.5, 0.5, "no plug grew from an extremum", transform=ax.transAxes, ha="center")
-    # minor-tick labels of log axes collide on short ranges
-    ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
-    ax.yaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
+    readable_log_axes(ax)
     ax.set_xlabel("t [s]")
     ax.set_ylabel("plug size [m]")
-    ax.set_title("Plug growth")
+    ax.set_title("Plug growth (lines: fits, labelled A t^n)")
     if drawn:
         ax.legend(fontsize=7, loc="best")
+    return _finish(fig, path)
+
+
+def plot_plug_diagram(
+    ds: xr.Dataset, path: str | Path | None = None, *, ax: Axes | None = None
+) -> Figure:
+    """The x–t plug diagram of a channel: every plug's extent [left, right] at every
+    snapshot, one colour per plug id, so nucleation, growth, merging and jamming read at a
+    glance (time upwards)."""
+    fig, ax = _figure(ax, (7.0, 4.5))
+    t = ds.plug_time.values
+    ids = ds.plug_plug_id.values
+    times = np.unique(t)
+    # each snapshot's band reaches halfway to its neighbours
+    edges = np.concatenate([[times[0]], (times[1:] + times[:-1]) / 2, [times[-1]]])
+    x = ds.x.values
+    colors = matplotlib.colormaps["tab10"].colors
+    for k in range(t.size):
+        j = int(np.searchsorted(times, t[k]))
+        lo_t, hi_t = edges[j], edges[j + 1]
+        left, right = ds.plug_left.values[k], ds.plug_right.values[k]
+        spans = [(left, right)] if left <= right else [(left, x[-1]), (x[0], right)]
+        for lo, hi in spans:
+            ax.fill_between([lo, hi], lo_t, hi_t, color=colors[int(ids[k]) % 10], lw=0)
+    pipe = str(ds.attrs.get("geometry", "")).startswith("pipe")
+    ax.set_xlim(x[0] - 0.5 * (x[1] - x[0]), x[-1] + 0.5 * (x[1] - x[0]))
+    if times[-1] > times[0]:  # a run that failed at its first snapshot has one time only
+        ax.set_ylim(times[0], times[-1])
+    ax.set_xlabel("r [m]" if pipe else "x [m]")
+    ax.set_ylabel("t [s]")
+    ax.set_title("Plugs in x and t (one colour per plug id)")
     return _finish(fig, path)

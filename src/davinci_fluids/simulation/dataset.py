@@ -23,6 +23,7 @@ import xarray as xr
 from davinci_fluids._toml import dumps as toml_dumps
 from davinci_fluids._version import __version__
 from davinci_fluids.fields import field_arrays
+from davinci_fluids.simulation.cf import apply_cf_conventions
 
 if TYPE_CHECKING:  # pragma: no cover
     from davinci_fluids.simulation.checkpoint import LoopState
@@ -88,7 +89,7 @@ def assemble_dataset(sim: Simulation, state: LoopState) -> xr.Dataset:
     attrs["package"] = "davinci-fluids"
     attrs["version"] = __version__
     ds.attrs.update(attrs)
-    return ds
+    return apply_cf_conventions(ds)
 
 
 __all__ = ["assemble_dataset", "provenance_attributes"]

@@ -14,6 +14,7 @@ from davinci_fluids.analysis.channel_records import add_psi_speeds, channel_plug
 from davinci_fluids.domains.channel import Channel
 from davinci_fluids.model.material import DaVinciMaterial, Forcing
 from davinci_fluids.model.profiles import Profile, ProfileSpec, as_profile
+from davinci_fluids.simulation.cf import apply_cf_conventions
 from davinci_fluids.simulation.schedules import snapshot_times
 from davinci_fluids.simulation.trackers import events_attribute
 
@@ -132,4 +133,4 @@ class FrontTrackingSimulation:
         ds.attrs["events"] = events_attribute(events)
         ds.attrs["package"] = "davinci-fluids"
         ds.attrs["version"] = __version__
-        return ds
+        return apply_cf_conventions(ds)

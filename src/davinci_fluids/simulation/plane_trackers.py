@@ -157,11 +157,9 @@ class PlaneTracker(Tracker):
         id_maps, rows, events = self._plugs(solver, snaps, times, rho, vx, vy)
         out.variables["plug_id"] = (dims, id_maps, {"units": "1", "long_name":
                                     "plug id (-1 outside plugs)"})  # fmt: skip
-        units = {name: unit for name, (unit, _) in PLANE_PLUG_COLUMNS.items()}
-        table = records_to_variables(rows, units, ("plug_id", "cells", "touches_wall"))
-        for column, da in table.items():
-            da.attrs["long_name"] = PLANE_PLUG_COLUMNS[column[len("plug_") :]][1]
-        out.variables.update(table)
+        out.variables.update(
+            records_to_variables(rows, PLANE_PLUG_COLUMNS, ("plug_id", "cells", "touches_wall"))
+        )
         out.attrs["events"] = events_attribute(events)
         out.attrs["plug_rule"] = ("cells joined by rigid links: both cells' D_xx, D_yy and the node "
                                   "shear of their face (paper: and the vorticity) below the "

@@ -19,8 +19,8 @@ from typing import Any
 
 import numpy as np
 import xarray as xr
-from tqdm.auto import tqdm
 
+from davinci_fluids._progress import progress_bar
 from davinci_fluids.errors import ConfigError, SimulationError
 from davinci_fluids.fields import State, all_finite, copy_state
 from davinci_fluids.simulation.checkpoint import (
@@ -227,9 +227,9 @@ class Simulation:
             self.solver.set_state(resume.solver_state)
         self.state = state
         total = sum(steps for steps, _ in self.plan)
-        bar = tqdm(
-            total=total, initial=state.steps_done, unit="step", disable=self._bar_disabled(),
-            delay=1.5, desc="davinci", leave=False, file=sys.stderr,
+        bar = progress_bar(
+            show=self.progress, total=total, initial=state.steps_done, unit="step", delay=1.5,
+            desc="davinci", leave=False, file=sys.stderr,
         )  # fmt: skip
         stop = _StopRequest()
         try:
@@ -306,11 +306,6 @@ class Simulation:
         if self.state is None:
             raise RuntimeError("the simulation has not run")
         return assemble_dataset(self, self.state)
-
-    def _bar_disabled(self) -> bool | None:
-        if self.progress is None:
-            return None  # tqdm: disabled when stderr is not a terminal
-        return not self.progress
 
 
 class _StopRequest:

@@ -1,0 +1,85 @@
+"""``ds.davinci``: the plug table, the growth fits, the figures and the config of a run's
+Dataset (issue 12), on the Dataset itself.
+
+Registered when :mod:`davinci_fluids.api` is imported (``dv.run``, ``dv.sweep`` and
+``dv.build_simulation`` do), when ``davinci_fluids`` is imported after xarray, or by
+``import davinci_fluids.accessor``::
+
+    ds = xr.open_dataset("runs/a/result.nc")
+    ds.davinci.plugs()            # the plug table, indexed by (time, plug_id)
+    ds.davinci.growth()           # the growth-law fits of summary.json, recomputed
+    ds.davinci.plot("growth")     # a figure (``ax=`` to draw into your axes)
+    ds.davinci.config             # the effective config as a dict
+
+A sweep's stacked Dataset holds many runs: select one first (``ds.sel(friction=0.5)``).
+"""
+
+from __future__ import annotations
+
+import tomllib
+from typing import Any
+
+import xarray as xr
+
+#: the figures ``plot`` draws
+FIGURES = ("velocity", "growth")
+
+
+@xr.register_dataset_accessor("davinci")
+class DavinciAccessor:
+    """The davinci-fluids view of a run's Dataset."""
+
+    def __init__(self, ds: xr.Dataset) -> None:
+        self._ds = ds
+
+    def _one_run(self, what: str) -> xr.Dataset:
+        ds = self._ds
+        extra = [d for d in ds.dims if d not in {"time", "x", "y", "x_face", "y_face", "step",
+                                                "plug_record", "nv"} and not d.endswith("_component")]  # fmt: skip
+        if extra or "plug_time" not in ds:
+            raise ValueError(
+                f"{what} needs one run's Dataset (result.nc); this one has dimensions "
+                f"{', '.join(map(str, extra)) or 'and no plug table'}: select one member "
+                "first, e.g. ds.sel(friction=0.5)"
+            )
+        return ds
+
+    @property
+    def config(self) -> dict[str, Any]:
+        """The effective config the run was made with (its ``config`` attribute)."""
+        return tomllib.loads(str(self._ds.attrs.get("config", "")))
+
+    def plugs(self) -> Any:
+        """The plug table as a pandas DataFrame indexed by (time, plug_id), one column per
+        plug-table variable without its ``plug_`` prefix (plugs.csv as a table)."""
+        ds = self._one_run("plugs()")
+        columns = {str(n)[len("plug_"):]: ds[n].values for n in ds.data_vars
+                   if str(n).startswith("plug_") and ds[n].dims == ("plug_record",)}  # fmt: skip
+        frame = xr.Dataset({k: ("plug_record", v) for k, v in columns.items()}).to_dataframe()
+        frame = frame[frame["time"].notna()]  # a sweep member's padding
+        frame["plug_id"] = frame["plug_id"].astype(int)
+        return frame.set_index(["time", "plug_id"]).sort_index()
+
+    def growth(self) -> list[dict[str, Any]]:
+        """The growth-law fits (summary.json's ``plugs``), recomputed from this Dataset and
+        its stored config (:func:`davinci_fluids.api.summarize`)."""
+        from davinci_fluids.io.config import parse_config
+        from davinci_fluids.io.kinds import summarize
+
+        ds = self._one_run("growth()")
+        return summarize(ds, parse_config(self.config))["plugs"]
+
+    def plot(self, which: str = "velocity", *, ax: Any = None) -> Any:
+        """A figure of the run: ``"velocity"`` (profiles or maps with the plugs) or
+        ``"growth"`` (plug sizes with the fitted and analytic laws); returns the Figure."""
+        from davinci_fluids.plotting import plot_plug_growth, plot_velocity
+
+        if which not in FIGURES:
+            raise ValueError(f"which must be one of {', '.join(FIGURES)}, got {which!r}")
+        ds = self._one_run("plot()")
+        if which == "velocity":
+            return plot_velocity(ds, ax=ax)
+        return plot_plug_growth(ds, self.growth(), ax=ax)
+
+
+__all__ = ["DavinciAccessor"]

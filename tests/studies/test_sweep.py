@@ -1,0 +1,209 @@
+"""Parameter sweeps on Dask (issue 12): a sweep's members equal the same runs made one by one,
+on a local cluster and on a scheduler started here; a failed member is recorded while the
+others finish; a resumed sweep runs only what is missing or failed."""
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+import xarray as xr
+from cli_helpers import SMALL, davinci, write
+
+from davinci_fluids import cli
+from davinci_fluids.errors import ConfigError
+from davinci_fluids.studies import SweepSpec, parse_vary, sweep
+
+pytestmark = pytest.mark.exact
+
+BASE = SMALL.replace("cells = 200", "cells = 100") + "[output]\nfigures = false\n"
+VARY = {"material.friction": [0.3, 0.6], "initial.velocity": ["1 - 0.5*(x/0.5)**2", "1 - x**2"]}
+
+
+def _alone(tmp_path, base, values, name):
+    """The member made by hand: davinci run BASE --set KEY=VALUE ... (in this process)."""
+    out = tmp_path / "alone" / name
+    argv = ["run", str(base), "--out", str(out), "--quiet"]
+    for key, value in values.items():
+        argv += ["--set", f"{key}={json.dumps(value)}"]
+    assert cli.main(argv) == 0
+    return out
+
+
+def _same_run(a, b):
+    with xr.open_dataset(a / "result.nc") as x, xr.open_dataset(b / "result.nc") as y:
+        xr.testing.assert_identical(x.load(), y.load())  # values, coordinates and attributes
+    for name in ("summary.json", "plugs.csv", "config.toml"):
+        assert (a / name).read_bytes() == (b / name).read_bytes(), name
+
+
+@pytest.fixture(scope="module")
+def local_sweep(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("sweep")
+    base = write(tmp, BASE)
+    ds = sweep(base, VARY, tmp / "s", workers=2, progress=False)
+    return tmp, base, ds
+
+
+def test_a_local_sweep_equals_its_members_run_one_by_one(local_sweep):
+    tmp, base, ds = local_sweep
+    members = json.loads(ds.attrs["members"])
+    assert [m["status"] for m in members] == ["complete"] * 4
+    assert ds.friction.attrs["key"] == "material.friction"
+    assert ds.initial_velocity.attrs["key"] == "initial.velocity"  # "velocity" is the field
+    assert ds.velocity.dims == ("friction", "initial_velocity", "time", "x")
+    for m in members:
+        values = {k: m[k] for k in VARY}
+        alone = _alone(tmp, base, values, m["name"])
+        _same_run(tmp / "s" / "members" / m["name"], alone)
+        with xr.open_dataset(alone / "result.nc") as one:
+            point = ds.sel(friction=values["material.friction"],
+                           initial_velocity=values["initial.velocity"])  # fmt: skip
+            np.testing.assert_array_equal(point.velocity.values, one.velocity.values)
+            n = one.sizes["plug_record"]  # the stacked plug table: this member's rows, then NaN
+            np.testing.assert_array_equal(point.plug_velocity.values[:n], one.plug_velocity.values)
+            assert np.isnan(point.plug_velocity.values[n:]).all()
+            assert point.member_config.item() == one.attrs["config"]
+    rows = (tmp / "s" / "fits.csv").read_text().splitlines()
+    assert rows[0].startswith("name,material.friction,initial.velocity,plug_id")
+    assert len(rows) - 1 == sum(
+        len(json.loads((tmp / "s/members" / m["name"] / "summary.json").read_text())["plugs"])
+        for m in members
+    )
+
+
+def test_a_resumed_sweep_runs_only_the_missing_and_failed_members(local_sweep):
+    tmp, base, _ = local_sweep
+    copy = tmp / "resumed"
+    shutil.copytree(tmp / "s", copy)
+    shutil.rmtree(copy / "members" / "m0001")  # missing
+    manifest = copy / "members" / "m0002" / "manifest.json"
+    manifest.write_text(manifest.read_text().replace('"complete"', '"failed at t = 0: test"'))
+    kept = {n: (copy / "members" / n / "result.nc").stat().st_mtime_ns for n in ("m0000", "m0003")}
+    time.sleep(0.01)
+    ds = sweep(out_dir=copy, resume=True, workers=2, progress=False)
+    assert [m["status"] for m in json.loads(ds.attrs["members"])] == ["complete"] * 4
+    for name, mtime in kept.items():  # untouched
+        assert (copy / "members" / name / "result.nc").stat().st_mtime_ns == mtime
+    for name in ("m0001", "m0002"):  # rerun, and equal to the original
+        _same_run(tmp / "s" / "members" / name, copy / "members" / name)
+    xr.testing.assert_identical(ds, xr.load_dataset(tmp / "s" / "sweep.nc"))
+
+
+def test_a_failed_member_is_recorded_and_the_others_finish(tmp_path):
+    base = write(tmp_path, BASE)
+    proc = davinci("sweep", str(base), "--vary", "material.friction=0.4,-0.2", "--zip",
+                   "--out", str(tmp_path / "s"), "--workers", "2", timeout=300)  # fmt: skip
+    assert proc.returncode == 1, proc.stderr
+    assert "member m0001 failed: bad value: material.friction: Input should be greater" in (
+        proc.stderr
+    )
+    assert "Traceback" not in proc.stderr
+    table = (tmp_path / "s" / "members.csv").read_text().splitlines()
+    assert table[1].startswith("m0000,0.4,complete,")
+    assert table[2].startswith("m0001,-0.2,failed,bad value: material.friction")
+    with xr.open_dataset(tmp_path / "s" / "sweep.nc") as ds:  # zip mode: along member
+        assert ds.velocity.dims[0] == "member"
+        assert np.isfinite(ds.velocity.sel(member=0)).all()
+        assert np.isnan(ds.velocity.sel(member=1)).all()
+        assert str(ds.member_status.values[1]).startswith("failed: bad value")
+
+
+def test_a_sweep_on_a_scheduler_started_here_gives_the_same(local_sweep, tmp_path):
+    tmp, base, ds = local_sweep
+    scheduler_file = tmp_path / "scheduler.json"
+    env = {**os.environ, "DASK_DISTRIBUTED__WORKER__DAEMON": "False"}
+    dask = [sys.executable, "-m", "distributed.cli.dask_scheduler"]
+    procs = [subprocess.Popen([*dask, "--scheduler-file", str(scheduler_file), "--port", "0",
+                               "--no-dashboard"], env=env, stdout=subprocess.DEVNULL,
+                              stderr=subprocess.DEVNULL)]  # fmt: skip
+    try:
+        for _ in range(300):
+            if scheduler_file.exists() and scheduler_file.stat().st_size:
+                break
+            time.sleep(0.1)
+        address = json.loads(scheduler_file.read_text())["address"]
+        procs.append(subprocess.Popen(
+            [sys.executable, "-m", "distributed.cli.dask_worker", address, "--nthreads", "1",
+             "--nworkers", "2", "--no-dashboard"], env=env, stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL))  # fmt: skip
+        # two of the local sweep's members, paired (zip): m0000 and m0003 there
+        proc = davinci("sweep", str(base), "--vary", "material.friction=0.3,0.6", "--vary",
+                       "initial.velocity=1 - 0.5*(x/0.5)**2,1 - x**2", "--zip", "--scheduler",
+                       address, "--out", str(tmp_path / "s"), "--quiet", timeout=300)  # fmt: skip
+        assert proc.returncode == 0, proc.stderr
+    finally:
+        for p in procs[::-1]:
+            p.terminate()
+        for p in procs[::-1]:
+            p.wait(timeout=30)
+    for local, remote in (("m0000", "m0000"), ("m0003", "m0001")):
+        _same_run(tmp / "s" / "members" / local, tmp_path / "s" / "members" / remote)
+    with xr.open_dataset(tmp_path / "s" / "sweep.nc") as paired:
+        for k, (friction, velocity) in enumerate(zip(*VARY.values(), strict=True)):
+            np.testing.assert_array_equal(
+                paired.velocity.isel(member=k).values,
+                ds.velocity.sel(friction=friction, initial_velocity=velocity).values,
+            )
+
+
+def test_vary_items_are_read_as_toml_arrays_or_split_at_commas():
+    assert parse_vary(["material.friction=0.3,0.5", "geometry.cells=[32,32],[64,64]",
+                       "initial.velocity=1-x**2,4*x*(1-x)"]) == {
+        "material.friction": [0.3, 0.5], "geometry.cells": [[32, 32], [64, 64]],
+        "initial.velocity": ["1-x**2", "4*x*(1-x)"]}  # fmt: skip
+    spec = SweepSpec("", {"material.friction": [0.3, 0.5], "walls.friction": [1, 2, 3]})
+    assert spec.size() == 6 and [m.name for m in spec.members()][-1] == "m0005"
+    assert spec.dims() == {"material.friction": "material_friction",
+                           "walls.friction": "walls_friction"}  # fmt: skip
+    assert spec.members()[1].values == {"material.friction": 0.3, "walls.friction": 2}
+
+
+@pytest.mark.parametrize(
+    "vary, mode, message",
+    [({"material.friction": [0.3], "run.dt": [1e-3, 2e-3]}, "zip", "as many values"),
+     ({"friction": [0.3]}, "product", "not a dotted key"),
+     ({"material.friction": []}, "product", "at least one value"),
+     ({"material.friction": [0.3]}, "grid", "must be one of product, zip")],
+)  # fmt: skip
+def test_a_bad_sweep_definition_is_one_error(vary, mode, message):
+    with pytest.raises(ConfigError, match=message):
+        SweepSpec("", vary, mode)
+
+
+def test_a_misspelt_varied_key_stops_the_sweep_before_anything_runs(tmp_path):
+    base = write(tmp_path, BASE)
+    proc = davinci("sweep", str(base), "--vary", "material.frictoin=0.3,0.4", "--out",
+                   str(tmp_path / "s"))  # fmt: skip
+    assert proc.returncode == 2
+    assert proc.stderr.strip() == ("davinci: error: --vary: material.frictoin: unknown key; "
+                                   "allowed keys here: density, friction, lithostatic, normal_stress")  # fmt: skip
+    assert not (tmp_path / "s").exists()
+
+
+def test_members_on_different_grids_stack_on_the_union_with_list_values_as_labels(tmp_path):
+    from davinci_fluids.studies.sweeps import Member, stack_members
+
+    def member(name, n):
+        x = (np.arange(n) + 0.5) / n
+        ds = xr.Dataset({"velocity": (("time", "x"), np.ones((2, n)) * n),
+                         "mask": ("x", np.ones(n, np.int8)),
+                         "plug_velocity": ("plug_record", np.arange(n // 8, dtype=float))},
+                        coords={"time": [0.0, 1.0], "x": x}, attrs={"config": name})  # fmt: skip
+        return Member(name, {"geometry.cells": [n, n]}, status="complete", data=ds)
+
+    spec = SweepSpec("", {"geometry.cells": [[16, 16], [24, 24]]})
+    stacked = stack_members(spec, [member("m0000", 16), member("m0001", 24)], tmp_path)
+    assert list(stacked.cells.values) == ["[16, 16]", "[24, 24]"]
+    assert stacked.sizes["x"] == 40 and stacked.sizes["plug_record"] == 3  # union, padded
+    coarse = stacked.velocity.sel(cells="[16, 16]").isel(time=0)
+    assert int(coarse.notnull().sum()) == 16 and float(coarse.max()) == 16.0
+    assert np.isnan(stacked.plug_velocity.sel(cells="[16, 16]").values[2])
+    from davinci_fluids.io.output import write_netcdf
+
+    write_netcdf(stacked, tmp_path / "s.nc")  # a padded integer mask is written as float
+    assert xr.load_dataset(tmp_path / "s.nc").mask.dtype.kind == "f"
