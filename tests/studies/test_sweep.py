@@ -175,6 +175,17 @@ def test_a_bad_sweep_definition_is_one_error(vary, mode, message):
         SweepSpec("", vary, mode)
 
 
+def test_a_bad_worker_count_is_refused_before_anything_is_written(tmp_path, capsys):
+    base = write(tmp_path, BASE)
+    argv = ["sweep", str(base), "--vary", "material.friction=0.3", "--workers", "0", "--out",
+            str(tmp_path / "s")]  # fmt: skip
+    assert cli.main(argv) == 2
+    assert (
+        capsys.readouterr().err.strip() == "davinci: error: --workers: must be at least 1, got 0"
+    )
+    assert not (tmp_path / "s").exists()
+
+
 def test_a_misspelt_varied_key_stops_the_sweep_before_anything_runs(tmp_path):
     base = write(tmp_path, BASE)
     proc = davinci("sweep", str(base), "--vary", "material.frictoin=0.3,0.4", "--out",

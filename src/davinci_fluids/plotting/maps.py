@@ -117,19 +117,29 @@ def plot_plug_growth_2d(
     others = (t_all > 0) & ~np.isin(pid_all, list(fitted))
     if others.any():
         ax.loglog(t_all[others], r_all[others], ".", ms=4, color="0.7", label="other plugs")
-    for k, (pid, fit) in enumerate(sorted(fitted.items())):
+    # one colour and one legend entry per family (kind and seed); fits labelled on their line
+    families: dict[tuple, list[tuple[int, dict]]] = {}
+    for pid, fit in sorted(fitted.items()):
+        families.setdefault((fit["kind"], fit.get("seed", "")), []).append((pid, fit))
+    analytic_drawn = False
+    for k, ((kind, seed), members) in enumerate(families.items()):
         color = f"C{k % 10}"
-        sel = (pid_all == pid) & (t_all > 0)
-        ax.loglog(t_all[sel], r_all[sel], "o", ms=4, color=color,
-                  label=f"plug {pid} ({fit['kind']})")  # fmt: skip
-        t0, t1 = fit["fit_time_range"]
-        tt = np.geomspace(t0, t1, 50)
-        ax.loglog(tt, fit["fit_prefactor"] * tt ** fit["fit_exponent"], "-", color=color,
-                  label=f"fit {fit['fit_prefactor']:.3g} t^{fit['fit_exponent']:.3f}")  # fmt: skip
-        if fit["analytic_prefactor"] is not None:
-            ax.loglog(tt, fit["analytic_prefactor"] * tt ** fit["analytic_exponent"], "--",
-                      color="k", lw=1,
-                      label=f"analytic {fit['analytic_prefactor']:.3g} t^(1/3)")  # fmt: skip
+        for n, (pid, fit) in enumerate(members):
+            sel = (pid_all == pid) & (t_all > 0)
+            plural = "s" if len(members) > 1 else ""
+            label = f"{kind} plug{plural} ({str(seed).replace('_', ' ')})" if n == 0 else None
+            ax.loglog(t_all[sel], r_all[sel], "o", ms=4, color=color, label=label)
+            t0, t1 = fit["fit_time_range"]
+            tt = np.geomspace(t0, t1, 50)
+            line = fit["fit_prefactor"] * tt ** fit["fit_exponent"]
+            ax.loglog(tt, line, "-", color=color)
+            ax.annotate(f"{fit['fit_prefactor']:.3g} t^{fit['fit_exponent']:.3f}",
+                        (tt[-1], line[-1]), textcoords="offset points", xytext=(4, -10),
+                        fontsize=7, color=color)  # fmt: skip
+            if fit["analytic_prefactor"] is not None:
+                ax.loglog(tt, fit["analytic_prefactor"] * tt ** fit["analytic_exponent"], "--",
+                          color="k", lw=1, label=None if analytic_drawn else "analytic law")  # fmt: skip
+                analytic_drawn = True
     if not (others.any() or fitted):
         ax.text(0.5, 0.5, "no plugs", transform=ax.transAxes, ha="center")
     readable_log_axes(ax)

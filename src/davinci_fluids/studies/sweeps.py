@@ -37,6 +37,7 @@ import csv
 import io
 import itertools
 import json
+import multiprocessing
 import os
 import time
 import tomllib
@@ -268,14 +269,17 @@ def _client(scheduler: str | None, workers: int | None, size: int):
         except OSError as exc:
             raise ConfigError("--scheduler", f"cannot reach a Dask scheduler at {address} "
                               f"({exc})") from None  # fmt: skip
-    n = workers or min(os.cpu_count() or 1, size)
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    n = min(cores or 1, size) if workers is None else workers
     if n < 1:
         raise ConfigError("--workers", f"must be at least 1, got {n}")
-    with dask.config.set({"distributed.worker.multiprocessing-method": "forkserver"}):
-        # workers forked from a server that has imported the package once, instead of each
-        # importing NumPy, xarray and the kernels anew (spawn, dask's default: ~3 s a worker)
-        context = get_mp_context()
-        context.set_forkserver_preload(["distributed", *WORKER_PRELOAD])
+    # workers forked from a server that has imported the package once, instead of each
+    # importing NumPy, xarray and the kernels anew (spawn, dask's default: ~3 s a worker);
+    # spawn where the platform has no forkserver (Windows)
+    method = "forkserver" if "forkserver" in multiprocessing.get_all_start_methods() else "spawn"
+    with dask.config.set({"distributed.worker.multiprocessing-method": method}):
+        if method == "forkserver":
+            get_mp_context().set_forkserver_preload(["distributed", *WORKER_PRELOAD])
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
                                dashboard_address=":0")  # any free port: two clusters never collide  # fmt: skip
     return Client(cluster)
@@ -316,6 +320,8 @@ def sweep(
     from davinci_fluids.io.rundir import RunLock, prepare_directory
 
     out = Path(out_dir)
+    if workers is not None and workers < 1:  # refused before anything on disk is touched
+        raise ConfigError("--workers", f"must be at least 1, got {workers}")
     if resume:
         if config is not None or vary:
             raise ConfigError("--resume", "takes the sweep from DIR/sweep.json; do not pass "
