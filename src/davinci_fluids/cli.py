@@ -260,6 +260,8 @@ def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     # SIGTERM outside the time loop (which stops cleanly on it) is a Ctrl-C: one line, 130
     previous = _terminate_as_interrupt()
+    previous_hook = sys.unraisablehook
+    sys.unraisablehook = _quiet_lost_interrupts(previous_hook)
     try:
         import numpy as np
 
@@ -303,8 +305,30 @@ def main(argv: list[str] | None = None) -> int:
               "with --debug for the traceback", file=sys.stderr)  # fmt: skip
         return 1
     finally:
+        sys.unraisablehook = previous_hook
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
+
+
+def _quiet_lost_interrupts(previous_hook):
+    """An unraisable-exception hook that keeps a lost Ctrl-C off the screen.
+
+    A KeyboardInterrupt raised while Python runs a callback that cannot raise (importlib's
+    module-lock weakref callbacks, while NumPy or numba load) is lost: the interpreter prints
+    "Exception ignored" with a traceback and goes on, so the run goes on too, as when a
+    library absorbs the signal.  The promise of the command line is one line or none, never
+    a traceback: such an interrupt is dropped silently (a second Ctrl-C, once the time loop
+    runs, stops the run as usual).  Delivering it again instead (raising SIGINT from the
+    hook) was tried: the signal could then arrive after the error boundary had already
+    reported an interrupt.  Other unraisable exceptions go to the previous hook.
+    """
+
+    def hook(unraisable) -> None:
+        if unraisable.exc_type is not None and issubclass(unraisable.exc_type, KeyboardInterrupt):
+            return
+        previous_hook(unraisable)
+
+    return hook
 
 
 def _terminate_as_interrupt():

@@ -304,3 +304,27 @@ def test_resume_removes_what_a_killed_writer_left(tmp_path):
     (out / ".mine.tmp").write_text("not a davinci temporary")
     assert davinci("run", "--resume", str(out), "--quiet").returncode == 0
     assert sorted(p.name for p in out.glob(".*tmp*")) == [".mine.tmp"]
+
+
+def test_an_interrupt_lost_in_an_unraisable_callback_prints_no_traceback():
+    """The race of the test above made deterministic: a KeyboardInterrupt raised in a weakref
+    callback (as in importlib's module locks) is "ignored" by Python, which prints it with a
+    traceback; under the command line's hook nothing is printed, and other unraisable
+    exceptions still reach the previous hook."""
+    code = (
+        "import sys, types, weakref\n"
+        "from davinci_fluids.cli import _quiet_lost_interrupts\n"
+        "seen = []\n"
+        "sys.unraisablehook = _quiet_lost_interrupts(lambda u: seen.append(u.exc_type))\n"
+        "class Thing: pass\n"
+        "def interrupt(_ref): raise KeyboardInterrupt\n"
+        "def fail(_ref): raise ValueError('other')\n"
+        "a, b = Thing(), Thing()\n"
+        "ra, rb = weakref.ref(a, interrupt), weakref.ref(b, fail)\n"
+        "del a, b\n"
+        "print(seen == [ValueError])\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=60)  # fmt: skip
+    assert proc.returncode == 0 and proc.stdout.strip() == "True", proc.stderr
+    assert proc.stderr == ""  # the lost interrupt printed nothing
