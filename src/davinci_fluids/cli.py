@@ -108,6 +108,15 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
+def _run_directory(directory: str) -> tuple[Path, Path]:
+    """The run directory a command reads, and its result.nc (a one-line error without one)."""
+    out = Path(directory)
+    result = out / "result.nc"
+    if not out.is_dir() or not result.is_file():
+        raise ConfigError("DIR", f"{out} holds no run (no result.nc); give the --out of a run")
+    return out, result
+
+
 def _info(args) -> int:
     """``davinci info DIR``: what the run in DIR was, from its own files (nothing is rerun)."""
 
@@ -116,10 +125,7 @@ def _info(args) -> int:
 
     from davinci_fluids.io.rundir import read_manifest
 
-    out = Path(args.dir)
-    result = out / "result.nc"
-    if not out.is_dir() or not result.is_file():
-        raise ConfigError("DIR", f"{out} holds no run (no result.nc); give the --out of a run")
+    out, result = _run_directory(args.dir)
     manifest = read_manifest(out)
     if manifest is None:
         integrity = "no manifest (an unfinished or interrupted run)"
@@ -181,10 +187,7 @@ def _plot(args) -> int:
     from davinci_fluids.io.output import atomic_write
     from davinci_fluids.plotting import figure_files
 
-    out = Path(args.dir)
-    result = out / "result.nc"
-    if not result.is_file():
-        raise ConfigError("DIR", f"{out} holds no run (no result.nc); give the --out of a run")
+    out, result = _run_directory(args.dir)
     summary = out / "summary.json"
     fits = json.loads(summary.read_text()).get("plugs", []) if summary.is_file() else []
     with xr.open_dataset(result, engine="h5netcdf") as ds:
@@ -218,17 +221,12 @@ def _sweep(args) -> int:
     """``davinci sweep``: the members on Dask, then the member table's verdict."""
     from davinci_fluids.studies.sweeps import parse_vary, sweep
 
-    if args.resume and (args.config or args.vary):
-        raise ConfigError("--resume", "takes the sweep from DIR/sweep.json; do not pass CONFIG "
-                          "or --vary")  # fmt: skip
-    if not args.resume and not args.config:
-        raise ConfigError("CONFIG", "give the base config of the sweep (or --resume DIR)")
     out = Path(args.resume or args.out)
     started = time.perf_counter()
     ds = sweep(
-        None if args.resume else args.config, None if args.resume else parse_vary(args.vary),
-        out, mode="zip" if args.zip else "product", scheduler=args.scheduler,
-        workers=args.workers, resume=bool(args.resume), progress=False if args.quiet else None,
+        args.config, parse_vary(args.vary), out, mode="zip" if args.zip else "product",
+        scheduler=args.scheduler, workers=args.workers, resume=bool(args.resume),
+        progress=False if args.quiet else None,
     )  # fmt: skip
     members = json.loads(ds.attrs["members"])
     failed = [m for m in members if m["status"] != "complete"]

@@ -587,6 +587,13 @@ def apply_overrides(data: dict[str, Any], overrides: Sequence[str]) -> dict[str,
 def load_config(path: str | Path, overrides: Sequence[str] = ()) -> Config:
     """Read and validate a TOML config file (a regular UTF-8 file of at most 1 MiB), with
     ``KEY=VALUE`` overrides applied first (:func:`apply_overrides`)."""
+    return parse_config(apply_overrides(read_config_table(path), overrides))
+
+
+def read_config_table(path: str | Path) -> dict[str, Any]:
+    """The raw table of a TOML config file, not yet validated: the file's checks of
+    :func:`load_config` (a regular UTF-8 file of at most 1 MiB, valid TOML), and a relative
+    mask path made absolute (a mask is found next to the config that names it)."""
     path = Path(path)
     try:
         if not path.exists():
@@ -621,7 +628,7 @@ def load_config(path: str | Path, overrides: Sequence[str] = ()) -> Config:
         mask = Path(geometry["mask"]).expanduser()
         if not mask.is_absolute():
             geometry["mask"] = str((path.parent / mask).resolve())
-    return parse_config(apply_overrides(data, overrides))
+    return data
 
 
 def config_to_toml(config: Config) -> str:

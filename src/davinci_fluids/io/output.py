@@ -74,13 +74,10 @@ def write_netcdf(ds: xr.Dataset, path: Path) -> None:
         for name, var in ds.data_vars.items()
         if var.size >= COMPRESS_FROM and var.dtype.kind in "fiu"
     }
-    try:
-        import dask
-    except ImportError:  # pragma: no cover - dask is a dependency
+    import dask
+
+    with dask.config.set(scheduler="synchronous"):
         data = ds.to_netcdf(engine="h5netcdf", encoding=encoding)
-    else:
-        with dask.config.set(scheduler="synchronous"):
-            data = ds.to_netcdf(engine="h5netcdf", encoding=encoding)
     atomic_write(path, lambda p: p.write_bytes(data))
 
 

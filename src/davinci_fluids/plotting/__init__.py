@@ -73,9 +73,7 @@ def figure_files(ds: xr.Dataset, fits: list[dict]) -> dict[str, Callable[[Path],
             "plane_maps.png": lambda p: plot_plane_maps(ds, p),
             "plane_budgets.png": lambda p: plot_plane_budgets(ds, p),
         }
-    if "velocity" not in ds or "plug_time" not in ds:
-        return {}  # these figures show a flow and its plugs
-    velocity = {1: "profiles.png", 2: "velocity_maps.png"}.get(spatial_dims(ds))
+    velocity = _velocity_figure(ds)
     if velocity is None:
         return {}
     files = {velocity: lambda p: plot_velocity(ds, p)}
@@ -91,9 +89,17 @@ def figure_files(ds: xr.Dataset, fits: list[dict]) -> dict[str, Callable[[Path],
 def skipped_figures(ds: xr.Dataset, fits: list[dict]) -> dict[str, str]:
     """The figures :func:`figure_files` leaves out, with the reason (written to
     summary.json and printed by the command line)."""
-    if is_plane(ds) or "velocity" not in ds or "plug_time" not in ds or fits:
+    if is_plane(ds) or _velocity_figure(ds) is None or fits:
         return {}
     return {"plug_growth.png": "no plug grew from an extremum (no growth fit to draw)"}
+
+
+def _velocity_figure(ds: xr.Dataset) -> str | None:
+    """The velocity figure of a channel, pipe or duct run (None where the Dataset has no flow
+    with plugs to draw: these figures show a flow and its plugs)."""
+    if "velocity" not in ds or "plug_time" not in ds:
+        return None
+    return {1: "profiles.png", 2: "velocity_maps.png"}.get(spatial_dims(ds))
 
 
 __all__ = [

@@ -13,7 +13,12 @@ import xarray as xr
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
-from davinci_fluids.plotting.profiles import _figure, _finish, readable_log_axes
+from davinci_fluids.plotting.profiles import (
+    _figure,
+    _finish,
+    draw_fit_families,
+    readable_log_axes,
+)
 
 
 def plot_velocity_maps(
@@ -117,29 +122,12 @@ def plot_plug_growth_2d(
     others = (t_all > 0) & ~np.isin(pid_all, list(fitted))
     if others.any():
         ax.loglog(t_all[others], r_all[others], ".", ms=4, color="0.7", label="other plugs")
-    # one colour and one legend entry per family (kind and seed); fits labelled on their line
-    families: dict[tuple, list[tuple[int, dict]]] = {}
-    for pid, fit in sorted(fitted.items()):
-        families.setdefault((fit["kind"], fit.get("seed", "")), []).append((pid, fit))
-    analytic_drawn = False
-    for k, ((kind, seed), members) in enumerate(families.items()):
-        color = f"C{k % 10}"
-        for n, (pid, fit) in enumerate(members):
-            sel = (pid_all == pid) & (t_all > 0)
-            plural = "s" if len(members) > 1 else ""
-            label = f"{kind} plug{plural} ({str(seed).replace('_', ' ')})" if n == 0 else None
-            ax.loglog(t_all[sel], r_all[sel], "o", ms=4, color=color, label=label)
-            t0, t1 = fit["fit_time_range"]
-            tt = np.geomspace(t0, t1, 50)
-            line = fit["fit_prefactor"] * tt ** fit["fit_exponent"]
-            ax.loglog(tt, line, "-", color=color)
-            ax.annotate(f"{fit['fit_prefactor']:.3g} t^{fit['fit_exponent']:.3f}",
-                        (tt[-1], line[-1]), textcoords="offset points", xytext=(4, -10),
-                        fontsize=7, color=color)  # fmt: skip
-            if fit["analytic_prefactor"] is not None:
-                ax.loglog(tt, fit["analytic_prefactor"] * tt ** fit["analytic_exponent"], "--",
-                          color="k", lw=1, label=None if analytic_drawn else "analytic law")  # fmt: skip
-                analytic_drawn = True
+
+    def sizes(fit: dict) -> tuple[np.ndarray, np.ndarray]:
+        sel = (pid_all == int(fit["plug_id"])) & (t_all > 0)
+        return t_all[sel], r_all[sel]
+
+    draw_fit_families(ax, [fitted[pid] for pid in sorted(fitted)], sizes)
     if not (others.any() or fitted):
         ax.text(0.5, 0.5, "no plugs", transform=ax.transAxes, ha="center")
     readable_log_axes(ax)

@@ -93,32 +93,37 @@ def plot_profiles(
     return _finish(fig, path)
 
 
-def plot_growth(
-    ds: xr.Dataset, summary: list[dict], path: str | Path | None = None, *, ax: Axes | None = None
-) -> Figure:
-    """Log–log plug size against time, with the fitted and analytic growth laws.
+def draw_fit_families(
+    ax: Axes,
+    fits: list[dict],
+    sizes,
+    *,
+    size_in_label: bool = False,
+    marker_alpha: float | None = None,
+) -> None:
+    """A growth figure's fitted plugs on log–log axes: one colour and one legend entry per
+    family (the plugs of one kind and seed, such as the two free ends of a symmetric channel),
+    each fit drawn over its window and labelled A t^n on its line (once per family where the
+    exponents agree), the analytic law dashed with one legend entry.
 
-    ``summary``: the ``plugs`` list of summary.json.  Returns the figure.
+    ``sizes(fit)`` gives the (t, size) records of the fit's plug; ``size_in_label`` adds the
+    size measured (half-width, width) to the family's legend entry.
     """
-    fig, ax = _figure(ax, (6.5, 4.5))
-    pid = ds.plug_plug_id.values
-    # one colour and one legend entry per family (the plugs of one kind and seed, such as the
-    # two free ends of a symmetric channel); each fit is labelled on its own line
     families: dict[tuple, list[dict]] = {}
-    for entry in summary:
+    for entry in fits:
         families.setdefault((entry["kind"], entry.get("seed", "")), []).append(entry)
     analytic_drawn = False
     for (kind, seed), color in zip(families, matplotlib.colormaps["tab10"].colors * 10,
                                    strict=False):  # fmt: skip
         members = families[(kind, seed)]
         for n, entry in enumerate(members):
-            sel = (pid == entry["plug_id"]) & (ds.plug_time.values > 0)
-            t = ds.plug_time.values[sel]
-            size = ds.plug_width.values[sel] / (2.0 if entry["size"] == "half_width" else 1.0)
-            plural = "s" if len(members) > 1 else ""
-            label = (f"{kind} plug{plural} ({seed.replace('_', ' ')}), "
-                     f"{entry['size'].replace('_', '-')}") if n == 0 else None  # fmt: skip
-            ax.loglog(t, size, "o", ms=4, color=color, label=label, alpha=0.8)
+            label = None
+            if n == 0:
+                plural = "s" if len(members) > 1 else ""
+                label = f"{kind} plug{plural} ({str(seed).replace('_', ' ')})"
+                if size_in_label:
+                    label += f", {entry['size'].replace('_', '-')}"
+            ax.loglog(*sizes(entry), "o", ms=4, color=color, label=label, alpha=marker_alpha)
             t0, t1 = entry["fit_time_range"]
             tt = np.geomspace(t0, t1, 50)
             fit = entry["fit_prefactor"] * tt ** entry["fit_exponent"]
@@ -132,6 +137,24 @@ def plot_growth(
                           "--", color="k", lw=1,
                           label=None if analytic_drawn else "analytic law")  # fmt: skip
                 analytic_drawn = True
+
+
+def plot_growth(
+    ds: xr.Dataset, summary: list[dict], path: str | Path | None = None, *, ax: Axes | None = None
+) -> Figure:
+    """Log–log plug size against time, with the fitted and analytic growth laws.
+
+    ``summary``: the ``plugs`` list of summary.json.  Returns the figure.
+    """
+    fig, ax = _figure(ax, (6.5, 4.5))
+    pid, times = ds.plug_plug_id.values, ds.plug_time.values
+
+    def sizes(entry: dict) -> tuple[np.ndarray, np.ndarray]:
+        sel = (pid == entry["plug_id"]) & (times > 0)
+        half = 2.0 if entry["size"] == "half_width" else 1.0
+        return times[sel], ds.plug_width.values[sel] / half
+
+    draw_fit_families(ax, summary, sizes, size_in_label=True, marker_alpha=0.8)
     drawn = bool(summary)
     if not drawn:  # figure_files skips this figure then; drawn on request, it says why
         ax.text(0.5, 0.5, "no plug grew from an extremum", transform=ax.transAxes, ha="center")

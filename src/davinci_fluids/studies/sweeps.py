@@ -171,21 +171,12 @@ def base_config_text(config: str | os.PathLike | Mapping[str, Any]) -> str:
     """The base config as TOML text, with a relative mask path made absolute (a member runs
     from its own directory).  Validated, so a bad base is one error before anything runs."""
     from davinci_fluids._toml import dumps
-    from davinci_fluids.io.config import Config, config_to_toml, load_config, parse_config
+    from davinci_fluids.io.config import Config, config_to_toml, parse_config, read_config_table
 
     if isinstance(config, Config):
         return config_to_toml(config)
-    if isinstance(config, Mapping):
-        parse_config(json.loads(json.dumps(config)))  # validates a copy
-        return dumps(config)
-    path = Path(config)
-    load_config(path)  # validates, and names a missing or bad file
-    data = tomllib.loads(path.read_text("utf-8"))
-    geometry = data.get("geometry")
-    if isinstance(geometry, dict) and isinstance(geometry.get("mask"), str):
-        mask = Path(geometry["mask"]).expanduser()
-        if not mask.is_absolute():
-            geometry["mask"] = str((path.parent / mask).resolve())
+    data = dict(config) if isinstance(config, Mapping) else read_config_table(config)
+    parse_config(json.loads(json.dumps(data)))  # validates a copy (the schema may change it)
     return dumps(data)
 
 
@@ -331,7 +322,7 @@ def sweep(
         spec = SweepSpec.from_json((out / SWEEP_FILE).read_text())
     else:
         if config is None:
-            raise ConfigError("CONFIG", "a sweep needs a base config")
+            raise ConfigError("CONFIG", "give the base config of the sweep (or --resume DIR)")
         spec = SweepSpec(base_config_text(config), {k: list(v) for k, v in (vary or {}).items()},
                          mode)  # fmt: skip
         _check_member_values(spec)
@@ -344,14 +335,16 @@ def sweep(
             atomic_write_text(out / SWEEP_FILE, spec.to_json())
         atomic_write_text(out / BASE_FILE, spec.base)  # what every member's --set applies to
         members = spec.members()
-        todo = [m for m in members if not member_is_done(out / MEMBERS_DIR / m.name)]
-        records = _previous_records(out)
+        seconds = _previous_seconds(out)
+        todo = []
         for m in members:
-            if m not in todo:
-                m.status, m.seconds = "complete", records.get(m.name, {}).get("seconds", m.seconds)
+            if member_is_done(out / MEMBERS_DIR / m.name):  # kept as it is
+                m.status, m.seconds = "complete", seconds.get(m.name, m.seconds)
                 m.fits = _member_fits(out / MEMBERS_DIR / m.name)
+            else:
+                todo.append(m)
         if todo:
-            _run_members(spec, todo, out, scheduler, workers, progress)
+            _run_members(spec, members, todo, out, scheduler, workers, progress)
         _write_products(spec, members, out)
     return _open_result(out)
 
@@ -368,7 +361,7 @@ def _check_member_values(spec: SweepSpec) -> None:
             raise ConfigError("--vary", str(exc)) from None
 
 
-def _run_members(spec, todo, out, scheduler, workers, progress) -> None:
+def _run_members(spec, members, todo, out, scheduler, workers, progress) -> None:
     from dask.distributed import as_completed
 
     from davinci_fluids._progress import progress_bar
@@ -395,7 +388,7 @@ def _run_members(spec, todo, out, scheduler, workers, progress) -> None:
             m.data = record.get("dataset")
             bar.update(1)
             bar.set_postfix_str(f"{m.name} {m.status}")
-            _write_members(spec, [*futures.values()], out, partial=True)
+            _write_members(spec, members, out, partial=True)  # the table so far
         bar.close()
     finally:
         cluster = getattr(client, "cluster", None)
@@ -404,13 +397,13 @@ def _run_members(spec, todo, out, scheduler, workers, progress) -> None:
             cluster.close()
 
 
-def _previous_records(out: Path) -> dict[str, dict[str, Any]]:
+def _previous_seconds(out: Path) -> dict[str, float]:
+    """Each member's wall time in the members.csv of an earlier run of the sweep."""
     path = out / "members.csv"
     if not path.is_file():
         return {}
     with open(path, newline="") as fh:
-        rows = list(csv.DictReader(fh))
-    return {r["name"]: {"seconds": float(r.get("seconds") or "nan")} for r in rows}
+        return {r["name"]: float(r.get("seconds") or "nan") for r in csv.DictReader(fh)}
 
 
 def _member_fits(out: Path) -> list[dict[str, Any]]:
@@ -418,19 +411,24 @@ def _member_fits(out: Path) -> list[dict[str, Any]]:
     return json.loads(path.read_text()).get("plugs", []) if path.is_file() else []
 
 
-def _write_members(spec: SweepSpec, members: Sequence[Member], out: Path, *, partial=False):
-    """members.csv (one row per member; during a run, the members finished so far)."""
+def _write_csv(path: Path, header: Sequence[str], rows) -> None:
+    """A CSV file of ``rows`` (sequences in the header's order; None as an empty cell),
+    written atomically."""
     from davinci_fluids.io.output import atomic_write_text
 
     buf = io.StringIO()
     writer = csv.writer(buf, lineterminator="\n")
-    writer.writerow(["name", *spec.vary, "status", "error", "seconds", "dir"])
-    for m in members:
-        if partial and m.status == "missing":
-            continue
-        writer.writerow([m.name, *(toml_value(m.values[k]) for k in spec.vary), m.status,
-                         m.error, f"{m.seconds:.3f}", f"{MEMBERS_DIR}/{m.name}"])  # fmt: skip
-    atomic_write_text(out / "members.csv", buf.getvalue())
+    writer.writerow(header)
+    writer.writerows(["" if v is None else v for v in row] for row in rows)
+    atomic_write_text(path, buf.getvalue())
+
+
+def _write_members(spec: SweepSpec, members: Sequence[Member], out: Path, *, partial=False):
+    """members.csv (one row per member; during a run, the members finished so far)."""
+    _write_csv(out / "members.csv", ["name", *spec.vary, "status", "error", "seconds", "dir"],
+               ([m.name, *(toml_value(m.values[k]) for k in spec.vary), m.status, m.error,
+                 f"{m.seconds:.3f}", f"{MEMBERS_DIR}/{m.name}"]
+                for m in members if not (partial and m.status == "missing")))  # fmt: skip
 
 
 #: the columns of fits.csv after the member's values (keys of summary.json's plug fits)
@@ -448,16 +446,13 @@ def fit_rows(spec: SweepSpec, members: Sequence[Member]) -> list[dict[str, Any]]
 
 def _write_products(spec: SweepSpec, members: list[Member], out: Path) -> None:
     """members.csv, fits.csv, sweep.nc and sweep_fits.png (each atomically)."""
-    from davinci_fluids.io.output import atomic_write, atomic_write_text, write_netcdf
+    from davinci_fluids.io.output import atomic_write, write_netcdf
     from davinci_fluids.plotting.sweep import plot_sweep_fits
 
     _write_members(spec, members, out)
     rows = fit_rows(spec, members)
-    buf = io.StringIO()
-    writer = csv.DictWriter(buf, ["name", *spec.vary, *FIT_COLUMNS], lineterminator="\n")
-    writer.writeheader()
-    writer.writerows({k: "" if v is None else v for k, v in r.items()} for r in rows)
-    atomic_write_text(out / "fits.csv", buf.getvalue())
+    header = ["name", *spec.vary, *FIT_COLUMNS]
+    _write_csv(out / "fits.csv", header, ([r[c] for c in header] for r in rows))
     write_netcdf(stack_members(spec, members, out), out / "sweep.nc")
     figure = out / "sweep_fits.png"
     fig = plot_sweep_fits(rows, list(spec.vary))
@@ -473,7 +468,11 @@ def _coordinate(value: Any) -> Any:
 
 
 #: the variables a sweep adds to its members' data
-MEMBER_VARS = ("member_config", "member_status", "member_name", "member")
+MEMBER_VARS = {
+    "member_config": "member effective config (TOML)",
+    "member_status": "member status (complete, or the error)",
+    "member_name": "member run directory under members/",
+}
 
 
 def stack_members(spec: SweepSpec, members: Sequence[Member], out: Path):
@@ -491,7 +490,8 @@ def stack_members(spec: SweepSpec, members: Sequence[Member], out: Path):
             loaded[m.name] = m.data
         elif m.status == "complete" and path.is_file():
             loaded[m.name] = xr.load_dataset(path, engine="h5netcdf")
-    dims = spec.dims({str(n) for ds in loaded.values() for n in ds.variables} | set(MEMBER_VARS))
+    taken = {str(n) for ds in loaded.values() for n in ds.variables} | {*MEMBER_VARS, "member"}
+    dims = spec.dims(taken)
     parts, padded = [], set()
     for m in members:
         if m.name not in loaded:
@@ -527,16 +527,10 @@ def stack_members(spec: SweepSpec, members: Sequence[Member], out: Path):
         members=json.dumps([{"name": m.name, **{k: _coordinate(v) for k, v in m.values.items()},
                              "status": m.status, "error": m.error} for m in members]),
     )  # fmt: skip
-    for name in MEMBER_VARS:
-        if name in stacked:
+    for name, long_name in MEMBER_VARS.items():
+        if name in stacked:  # (no member_config where no member finished)
             stacked[name] = stacked[name].fillna("").astype(str)
-    stacked["member_status"].attrs.update(long_name="member status (complete, or the error)",
-                                          units="1")  # fmt: skip
-    stacked["member_name"].attrs.update(long_name="member run directory under members/",
-                                        units="1")  # fmt: skip
-    if "member_config" in stacked:
-        stacked["member_config"].attrs.update(long_name="member effective config (TOML)",
-                                              units="1")  # fmt: skip
+            stacked[name].attrs.update(long_name=long_name, units="1")
     return stacked
 
 
