@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 from brute_force import brute_force_tv1d, objective
+from seeds import stable_seed
 
 from davinci_fluids.prox import tv1d
 from davinci_fluids.prox._taut_string_reference import reference_chain
@@ -33,7 +34,7 @@ def random_problem(rng, n, mode):
 
 @pytest.mark.parametrize("mode", MODES)
 def test_kernel_twin_and_brute_force_agree(mode):
-    rng = np.random.default_rng(abs(hash(mode)) % 2**32)
+    rng = np.random.default_rng(stable_seed(mode))
     for _ in range(150):
         n = int(rng.integers(1, 7))
         w, m, face, left, right, per = random_problem(rng, n, mode)

@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from seeds import stable_seed
 from tv2d_cases import cell_average, centres, disc_in_disc
 
 from davinci_fluids.prox import _tv2d_kernel as K
@@ -41,7 +42,7 @@ PERIODIC = [(False, False), (True, False), (False, True), (True, True)]
 @pytest.mark.parametrize("walls", [False, True])
 @pytest.mark.parametrize("scheme", SCHEMES)
 def test_kernels_equal_their_twins(scheme, walls, periodic):
-    rng = np.random.default_rng(abs(hash((scheme, walls, periodic))) % 2**32)
+    rng = np.random.default_rng(stable_seed((scheme, walls, periodic)))
     for _ in range(10):
         s, prob = random_setup(rng, scheme, walls, periodic)
         q = feasible_dual(rng, s, prob)
@@ -84,7 +85,7 @@ def test_kernels_equal_their_twins(scheme, walls, periodic):
 @pytest.mark.parametrize("walls", [False, True])
 def test_fused_upwind_kernels_equal_their_twins(walls, periodic):
     """The two-pass upwind iteration and its gap kernel against ``fista_step``/``gap_terms``."""
-    rng = np.random.default_rng(abs(hash((walls, periodic, "fused"))) % 2**32)
+    rng = np.random.default_rng(stable_seed((walls, periodic, "fused")))
     for _ in range(15):
         s, prob = random_setup(rng, "upwind", walls, periodic)
         q = feasible_dual(rng, s, prob)
@@ -130,7 +131,7 @@ def test_fused_upwind_kernels_equal_their_twins(walls, periodic):
 def test_fused_iso_kernels_equal_their_twins(walls, periodic):
     """The one-pass iso iteration and its gap kernel against ``fista_step``/``gap_terms``,
     with the rows cut into one chunk and into several (the threaded build's layout)."""
-    rng = np.random.default_rng(abs(hash((walls, periodic, "fused iso"))) % 2**32)
+    rng = np.random.default_rng(stable_seed((walls, periodic, "fused iso")))
     for trial in range(15):
         s, prob = random_setup(rng, "iso", walls, periodic)
         n0 = s.shape[0]
@@ -186,7 +187,7 @@ def test_fused_iso_kernels_equal_their_twins(walls, periodic):
 
 @pytest.mark.parametrize("periodic", PERIODIC)
 def test_label_regions_equals_its_twin(periodic):
-    rng = np.random.default_rng(abs(hash(periodic)) % 2**32)
+    rng = np.random.default_rng(stable_seed(periodic))
     for _ in range(20):
         s, prob = random_setup(rng, "upwind", False, periodic)
         u = np.round(rng.normal(size=s.shape), 1) * s.inside

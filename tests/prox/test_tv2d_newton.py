@@ -8,6 +8,7 @@ both certificates (strong convexity).
 
 import numpy as np
 import pytest
+from seeds import stable_seed
 
 from davinci_fluids.prox import _tv2d_newton as N
 from davinci_fluids.prox import _tv2d_reference as R
@@ -47,7 +48,7 @@ def smooth_case(n, **kw):
 def test_block_differences_equal_the_twins_face_differences(periodic):
     """``K u_W + offsets`` are the groups' face differences, and no group outside the block
     depends on ``u_W``."""
-    rng = np.random.default_rng(abs(hash(("block", periodic))) % 2**32)
+    rng = np.random.default_rng(stable_seed(("block", periodic)))
     for _ in range(20):
         n0, n1 = rng.integers(2, 10, size=2)
         inside = rng.random((n0, n1)) < 0.85
