@@ -63,3 +63,51 @@ def test_importing_and_running_leaves_the_matplotlib_backend_alone(tmp_path):
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert res.stdout.strip() == "svg"
     assert (tmp_path / "profiles.png").stat().st_size > 0  # figures drawn without pyplot
+
+
+#: modules a validation must not execute: about a second of start-up together (benchmarks/RESULTS.md)
+OUTPUT_STACK = ("xarray", "pandas", "matplotlib")
+SCIPY_ANALYSIS = ("scipy.ndimage", "scipy.sparse", "scipy.optimize")
+
+
+@pytest.mark.parametrize(
+    "kind, heavy",
+    [
+        ("channel", OUTPUT_STACK + SCIPY_ANALYSIS),
+        ("duct", OUTPUT_STACK + SCIPY_ANALYSIS),
+        ("pipe", OUTPUT_STACK + SCIPY_ANALYSIS),
+        # the plane's build tabulates its equation of state with SciPy's splines
+        ("plane", OUTPUT_STACK),
+    ],
+)
+def test_davinci_validate_loads_no_analysis_or_output_stack(tmp_path, kind, heavy):
+    """`davinci validate` builds every object of the run but executes none of xarray, pandas
+    or matplotlib, nor (but for the plane) SciPy's ndimage, sparse or optimize
+    (davinci_fluids._lazy): a module that is still a LazyLoader placeholder, or absent, was
+    never run."""
+    from davinci_fluids.cli import main
+
+    assert main(["init", kind, "--out", str(tmp_path / "c.toml")]) == 0
+    code = (
+        "import sys; from davinci_fluids.cli import main;"
+        f"rc = main(['validate', {str(tmp_path / 'c.toml')!r}]);"
+        f"print(rc, [m for m in {heavy!r} if m in sys.modules"
+        " and type(sys.modules[m]).__name__ != '_LazyModule'])"
+    )
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert res.stdout.split("\n")[-2] == "0 []", res.stdout + res.stderr
+
+
+def test_a_lazy_module_runs_on_first_use_and_a_missing_one_fails_at_once():
+    code = (
+        "import sys; from davinci_fluids._lazy import lazy_module;"
+        "m = lazy_module('fractions'); before = type(m).__name__;"
+        "value = m.Fraction(1, 3) + m.Fraction(1, 6);"
+        "print(before, type(sys.modules['fractions']).__name__, value)"
+    )
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert res.stdout.split() == ["_LazyModule", "module", "1/2"]
+    from davinci_fluids._lazy import lazy_module
+
+    with pytest.raises(ModuleNotFoundError):
+        lazy_module("davinci_fluids_no_such_module")

@@ -73,6 +73,8 @@ _SOURCES = {
     "sweep": "davinci_fluids.studies",
 }
 _SUBMODULES = ("analytic", "plotting", "prox")
+#: public names that return run Datasets: taking one registers the ``ds.davinci`` accessor
+_MAKE_DATASETS = {"FrontTrackingSimulation", "Simulation", "build_simulation", "run", "sweep"}
 
 
 def __getattr__(name: str):
@@ -82,6 +84,8 @@ def __getattr__(name: str):
         # the api registers the built-in config kinds: load it with anything from the registry
         if _SOURCES[name] == "davinci_fluids.io.registry":
             importlib.import_module("davinci_fluids.api")
+        if name in _MAKE_DATASETS:  # their Datasets have ds.davinci (loads xarray)
+            importlib.import_module("davinci_fluids.accessor")
         module = getattr(importlib.import_module(_SOURCES[name]), name)
     else:
         raise AttributeError(f"module 'davinci_fluids' has no attribute {name!r}")

@@ -1,12 +1,14 @@
 """``ds.davinci``: the plug table, the growth fits, the figures and the config of a run's
 Dataset (issue 12), on the Dataset itself.
 
-Registered when :mod:`davinci_fluids.api` is imported (``dv.run``, ``dv.sweep`` and
-``dv.build_simulation`` do), when ``davinci_fluids`` is imported after xarray, or by
-``import davinci_fluids.accessor``::
+Registered by the names that make run Datasets (``dv.run``, ``dv.sweep``,
+``dv.build_simulation``, ``dv.Simulation``), when ``davinci_fluids`` is imported after xarray,
+or by ``import davinci_fluids.accessor`` (needed only for a Dataset opened from a file before
+any of these was used)::
 
     ds = xr.open_dataset("runs/a/result.nc")
     ds.davinci.plugs()            # the plug table, indexed by (time, plug_id)
+    ds.davinci.summary            # summary.json as a dict (dv.run returns it on the Dataset)
     ds.davinci.growth()           # the growth-law fits of summary.json, recomputed
     ds.davinci.plot("growth")     # a figure (``ax=`` to draw into your axes)
     ds.davinci.config             # the effective config as a dict
@@ -16,6 +18,7 @@ A sweep's stacked Dataset holds many runs: select one first (``ds.sel(friction=0
 
 from __future__ import annotations
 
+import json
 import tomllib
 from typing import Any
 
@@ -43,6 +46,19 @@ class DavinciAccessor:
                 "first, e.g. ds.sel(friction=0.5)"
             )
         return ds
+
+    @property
+    def summary(self) -> dict[str, Any]:
+        """The run's summary (summary.json: growth fits and their verdicts, certificates,
+        events), as :func:`davinci_fluids.run` returns it on the Dataset; recomputed from the
+        stored config for a file written before the ``summary`` attribute existed."""
+        text = self._ds.attrs.get("summary")
+        if text is not None:
+            return json.loads(str(text))
+        from davinci_fluids.io.config import parse_config
+        from davinci_fluids.io.kinds import summarize
+
+        return summarize(self._one_run("summary"), parse_config(self.config))
 
     @property
     def config(self) -> dict[str, Any]:

@@ -11,17 +11,17 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import xarray as xr
-
-import davinci_fluids.accessor  # noqa: F401  (registers ds.davinci)
 from davinci_fluids._version import __version__
 from davinci_fluids.errors import ConfigError
 from davinci_fluids.io.config import Config, config_to_toml, inline_parameters, parse_config
 from davinci_fluids.io.kinds import summarize  # registers the built-in kinds
 from davinci_fluids.io.registry import Built, kind_of
 from davinci_fluids.simulation import FrontTrackingSimulation, Simulation
+
+if TYPE_CHECKING:  # xarray is loaded by the time loop's Dataset, not by a validation
+    import xarray as xr
 
 
 def _config(config: Config | dict[str, Any]) -> Config:
@@ -60,13 +60,20 @@ def build_simulation(
     progress: bool | None = None,
     max_memory: float | None = None,
     max_steps: float | None = None,
+    accessor: bool = True,
 ) -> Simulation | FrontTrackingSimulation:
     """A ready-to-run simulation from a config (a :class:`Config` or a dict as in TOML).
 
     The run's size is estimated from the config first, and a run above ``max_memory`` [bytes;
     default half the physical memory] or ``max_steps`` [default 10⁸] is refused before
-    anything is allocated (:mod:`davinci_fluids.io.resources`).
+    anything is allocated (:mod:`davinci_fluids.io.resources`). With ``accessor`` (the
+    default) the run's Dataset has ``ds.davinci`` (:mod:`davinci_fluids.accessor`, which loads
+    xarray); ``davinci validate`` passes ``False``, so that it builds every object and
+    evaluates every profile with neither xarray nor SciPy's analysis loaded (its start-up:
+    benchmarks/RESULTS.md).
     """
+    if accessor:
+        import davinci_fluids.accessor  # noqa: F401  (registers ds.davinci)
     from davinci_fluids.io.resources import check
 
     written = _config(config)
@@ -97,14 +104,23 @@ def build_simulation(
 
 
 def run(config: Config | dict[str, Any], out_dir: str | Path | None = None) -> xr.Dataset:
-    """Run a config; with ``out_dir``, also write result.nc, plugs.csv, summary.json, figures."""
+    """Run a config and return its Dataset, with the run's summary on it; with ``out_dir``,
+    also write result.nc, plugs.csv, summary.json and the figures.
+
+    The summary (growth-law fits with their verdicts, certificates, events: summary.json) is
+    the Dataset's ``summary`` attribute, read as a dict with ``ds.davinci.summary``; result.nc
+    carries it too.
+    """
+    from davinci_fluids.io.output import with_summary, write_run
+
     config = _config(config)
     sim = build_simulation(config, checkpoint_dir=out_dir)
     ds = sim.run()
+    summary = summarize(ds, config)
     if out_dir is not None:
-        from davinci_fluids.io.output import write_run
-
-        write_run(ds, out_dir, summarize(ds, config), figures=config.output.figures)
+        write_run(ds, out_dir, summary, figures=config.output.figures)
+    else:
+        with_summary(ds, summary)
     return ds
 
 

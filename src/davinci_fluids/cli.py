@@ -72,8 +72,10 @@ def _parser() -> argparse.ArgumentParser:
     s = sub.add_parser(
         "sweep", help="run a config for every combination of varied values, on Dask",
         description="Each member is a normal run (DIR/members/NAME, made as davinci run CONFIG "
-        "--set KEY=VALUE would make it); DIR also gets members.csv, fits.csv, sweep.nc (the "
-        "members stacked, one dimension per varied key) and sweep_fits.png.",
+        "--set KEY=VALUE would make it); DIR also gets members.csv (with each member's final "
+        "state), fits.csv, thresholds.csv (where the final state changes along a varied key), "
+        "sweep.nc or sweep.zarr (the members stacked, one dimension per varied key) and "
+        "sweep_fits.png.",
     )  # fmt: skip
     s.add_argument("config", nargs="?", help="the base TOML config")
     s.add_argument(
@@ -90,6 +92,9 @@ def _parser() -> argparse.ArgumentParser:
                    "$DAVINCI_SCHEDULER, else a local cluster)")  # fmt: skip
     s.add_argument("--workers", type=int, metavar="N",
                    help="local worker processes (default: one per core)")  # fmt: skip
+    s.add_argument("--format", choices=("auto", "netcdf", "zarr"), default="auto",
+                   help="the stacked product: sweep.nc, or sweep.zarr written chunk by chunk "
+                   "(default auto: Zarr above 1 GiB of members' data)")  # fmt: skip
     s.add_argument("--quiet", action="store_true", help="no progress bar or summary")
     for parser in (r, v):
         parser.add_argument(
@@ -226,13 +231,18 @@ def _sweep(args) -> int:
     ds = sweep(
         args.config, parse_vary(args.vary), out, mode="zip" if args.zip else "product",
         scheduler=args.scheduler, workers=args.workers, resume=bool(args.resume),
-        progress=False if args.quiet else None,
+        progress=False if args.quiet else None, format=args.format,
     )  # fmt: skip
     members = json.loads(ds.attrs["members"])
     failed = [m for m in members if m["status"] != "complete"]
     if not args.quiet:
         print(f"davinci: sweep of {len(members)} members in {time.perf_counter() - started:.1f} s"
               f" -> {out}/ ({len(members) - len(failed)} complete, {len(failed)} failed)")  # fmt: skip
+    if not args.quiet:
+        for t in json.loads(ds.attrs.get("thresholds", "[]")):
+            others = "".join(f", {k} = {v}" for k, v in t["others"].items())
+            print(f"  threshold of {t['key']} in [{t['below']:g}, {t['above']:g}]{others}: "
+                  f"{t['state_below']} below, {t['state_above']} above")  # fmt: skip
     for m in failed:
         print(f"davinci: member {m['name']} failed: {m['error']}", file=sys.stderr)
     if failed:
@@ -245,7 +255,8 @@ def _validate(args) -> int:
     from davinci_fluids.api import build, build_simulation
 
     config = load_run_config(args.config, args.overrides)
-    build_simulation(config, **resource_limits(args))  # every object built, profiles evaluated
+    # every object built and every profile evaluated; no ds.davinci, so no xarray to load
+    build_simulation(config, **resource_limits(args), accessor=False)
     print(
         f"{args.config}: valid ({build(config).description}, method {config.run.method}, "
         f"t_end {config.run.t_end:g} s)"

@@ -12,7 +12,7 @@ import time
 import numpy as np
 import pytest
 import xarray as xr
-from cli_helpers import SMALL, davinci, write
+from cli_helpers import SMALL, UNIT_CHANNEL, davinci, write
 
 from davinci_fluids import cli
 from davinci_fluids.errors import ConfigError
@@ -218,3 +218,68 @@ def test_members_on_different_grids_stack_on_the_union_with_list_values_as_label
 
     write_netcdf(stacked, tmp_path / "s.nc")  # a padded integer mask is written as float
     assert xr.load_dataset(tmp_path / "s.nc").mask.dtype.kind == "f"
+
+
+#: tests/analysis/test_arrest.py's channel: it jams for g ≤ 2γ_w σ/(ρL) = 0.8, exactly
+JAM = (
+    "[material]\ndensity = 1.0\nfriction = 0.5\nnormal_stress = 1.0\n[forcing]\ngravity = 0.5\n"
+    + UNIT_CHANNEL.replace('type = "free"', 'type = "frictional"\nfriction = 0.4')
+    .replace('velocity = "4*x*(1-x)"', 'velocity = "0"')
+    .replace("cells = 100", "cells = 40")
+)
+
+
+def test_a_sweep_brackets_the_jamming_threshold_it_crosses(tmp_path):
+    """Gravity across g* = 0.8 (and the wall friction that sets it, γ_w = 0.4 and 0.45, where
+    g* = 0.9): thresholds.csv brackets each exact threshold between the neighbouring values
+    whose members end at rest and sliding; members.csv has each member's final state."""
+    base = write(tmp_path, JAM)
+    ds = sweep(base, {"forcing.gravity": [0.79, 0.81, 0.89, 0.91],
+                      "walls.friction": [0.4, 0.45]}, tmp_path / "s", workers=2, progress=False)  # fmt: skip
+    thresholds = json.loads(ds.attrs["thresholds"])
+    along_g = {
+        t["others"]["walls.friction"]: t for t in thresholds if t["key"] == "forcing.gravity"
+    }
+    for friction, exact in ((0.4, 0.8), (0.45, 0.9)):
+        t = along_g[friction]
+        assert t["below"] < exact < t["above"]
+        assert (t["state_below"], t["state_above"]) == ("at_rest", "rigid")
+        assert t["half_width"] == pytest.approx(0.01)
+    along_friction = [t for t in thresholds if t["key"] == "walls.friction"]
+    # γ_w = 0.4 slides and 0.45 holds exactly where 0.8 < g ≤ 0.9: at 0.81 and 0.89
+    assert sorted(t["others"]["forcing.gravity"] for t in along_friction) == [0.81, 0.89]
+    rows = (tmp_path / "s" / "thresholds.csv").read_text().splitlines()
+    assert rows[0] == "key,others,below,above,state_below,state_above,estimate,half_width"
+    assert len(rows) - 1 == len(thresholds) == 4
+    table = (tmp_path / "s" / "members.csv").read_text().splitlines()
+    assert table[0].endswith(",state,rigid_since,at_rest_since")
+    assert table[1].endswith(",at_rest,0.0,0.0")  # g = 0.79, γ_w = 0.4
+    assert (
+        json.loads(ds.member_summary.sel(gravity=0.81, friction=0.4).item())["arrest"]["state"]
+        == "rigid"
+    )
+
+
+def test_a_large_sweep_is_written_as_zarr_chunk_by_chunk_with_the_same_data(
+    local_sweep, tmp_path, monkeypatch
+):
+    """format="auto" above ZARR_FROM bytes (lowered here to 1 byte) writes sweep.zarr from the
+    members' files opened lazily; it holds the same data as the in-memory sweep.nc, and a
+    resumed sweep below the threshold again writes sweep.nc and removes the store."""
+    from davinci_fluids.studies import sweeps
+
+    _, base, ds_nc = local_sweep
+    out = tmp_path / "s"
+    shutil.copytree(local_sweep[0] / "s", out)  # every member done: only the products redone
+    (out / "sweep.nc").unlink()
+    monkeypatch.setattr(sweeps, "ZARR_FROM", 1)
+    ds = sweep(out_dir=out, resume=True, progress=False)
+    assert (out / "sweep.zarr").is_dir() and not (out / "sweep.nc").exists()
+    assert ds.velocity.chunks is not None  # opened lazily
+    xr.testing.assert_equal(ds.load(), ds_nc)
+    assert ds.attrs["members"] == ds_nc.attrs["members"]
+    monkeypatch.setattr(sweeps, "ZARR_FROM", 2**30)
+    sweep(out_dir=out, resume=True, progress=False)
+    assert (out / "sweep.nc").is_file() and not (out / "sweep.zarr").exists()
+    with pytest.raises(ConfigError, match="--format: must be one of auto, netcdf, zarr"):
+        sweep(out_dir=out, resume=True, format="hdf5")

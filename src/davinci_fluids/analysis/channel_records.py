@@ -10,8 +10,8 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-import xarray as xr
 
+from davinci_fluids._lazy import lazy_module
 from davinci_fluids.analysis.plugs import (
     PlugRun,
     PlugTracker,
@@ -23,6 +23,8 @@ from davinci_fluids.analysis.plugs import (
     psi_faces,
     psi_front_speed,
 )
+
+xr = lazy_module("xarray")  # loaded on first use: a validation does not need it
 
 #: how plugs are told apart, written as the Dataset's ``plug_tolerance`` attribute
 PLUG_TOLERANCE_RULE = "2*N*eps*max|u| (rounding bound of the kernel's local sums)"

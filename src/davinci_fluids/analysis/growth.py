@@ -48,7 +48,11 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.ndimage import maximum_filter, minimum_filter
+
+from davinci_fluids._lazy import lazy_module
+
+# SciPy loaded on first use (a growth fit), not by a validation (davinci_fluids._lazy)
+ndimage = lazy_module("scipy.ndimage")
 
 #: fewest cells a plug must span for its size to enter a fit
 MIN_FIT_CELLS = 8
@@ -585,12 +589,12 @@ def seeds_2d(
     v = np.where(mask, initial(X, Y), np.nan)
     h = 1e-3 * extent
     seeds: list[Seed] = []
-    inner = mask & (minimum_filter(mask.astype(int), size=3, mode="constant") == 1)
-    for sign, filt in ((1.0, maximum_filter), (-1.0, minimum_filter)):
+    inner = mask & (ndimage.minimum_filter(mask.astype(int), size=3, mode="constant") == 1)
+    for sign, filt in ((1.0, ndimage.maximum_filter), (-1.0, ndimage.minimum_filter)):
         filled = np.where(mask, v, -np.inf if sign > 0 else np.inf)
         peak = inner & (filled == filt(filled, size=3, mode="nearest"))
         # strict: at least one neighbour differs (a plateau is a plug at t = 0, not a seed)
-        flat = maximum_filter(filled, size=3) == minimum_filter(filled, size=3)
+        flat = ndimage.maximum_filter(filled, size=3) == ndimage.minimum_filter(filled, size=3)
         for idx in zip(*np.nonzero(peak & ~flat), strict=True):
             x0, y0 = float(X[idx]), float(Y[idx])
             for _ in range(4):  # Newton on ∇v₀ = 0 from the cell centre

@@ -23,11 +23,13 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy import ndimage
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 
+from davinci_fluids._lazy import lazy_module
 from davinci_fluids.grids.base import wall_faces
+
+# SciPy loaded on first use (the analysis of a run), not by a validation (davinci_fluids._lazy)
+ndimage = lazy_module("scipy.ndimage")
+sparse = lazy_module("scipy.sparse")
 
 __all__ = [
     "PlugTracker2D",
@@ -182,8 +184,8 @@ def find_plugs_2d(
     faces_per_cell = np.bincount(a, minlength=n) + np.bincount(b, minlength=n)
     fused_per_cell = np.bincount(a[fused], minlength=n) + np.bincount(b[fused], minlength=n)
     core = (faces_per_cell > 0) & (fused_per_cell == faces_per_cell)
-    graph = coo_matrix((np.ones(int(fused.sum())), (a[fused], b[fused])), shape=(n, n))
-    _, comp = connected_components(graph, directed=False)
+    graph = sparse.coo_matrix((np.ones(int(fused.sum())), (a[fused], b[fused])), shape=(n, n))
+    _, comp = sparse.csgraph.connected_components(graph, directed=False)
     comp_inside = comp[mask.ravel()]
     sizes = np.bincount(comp_inside, minlength=comp.max() + 1)
     has_core = np.bincount(comp[core], minlength=comp.max() + 1) > 0

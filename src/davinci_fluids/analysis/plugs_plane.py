@@ -33,11 +33,12 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
-import scipy.sparse as sp
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 
+from davinci_fluids._lazy import lazy_module
 from davinci_fluids.analysis.plugs2d import PlugTracker2D
+
+# SciPy loaded on first use (the analysis of a run), not by a validation (davinci_fluids._lazy)
+sp = lazy_module("scipy.sparse")
 
 
 def link_components(link_x: np.ndarray, link_y: np.ndarray, min_cells: int = 2) -> np.ndarray:
@@ -50,7 +51,7 @@ def link_components(link_x: np.ndarray, link_y: np.ndarray, min_cells: int = 2) 
     a = np.concatenate([idx[ex], idx[ey]])
     b = np.concatenate([idx[(ex[0] + 1) % nx, ex[1]], idx[ey[0], (ey[1] + 1) % ny]])
     graph = sp.coo_matrix((np.ones(a.size), (a, b)), shape=(nx * ny, nx * ny))
-    _, comp = connected_components(graph, directed=False)
+    _, comp = sp.csgraph.connected_components(graph, directed=False)
     linked = np.zeros(nx * ny, dtype=bool)
     linked[a] = True
     linked[b] = True
@@ -130,8 +131,8 @@ def _joins(values: np.ndarray, periodic: Periodic) -> tuple[np.ndarray, np.ndarr
 
 def _components(n: int, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Connected component of each of n nodes, for the undirected edges (a, b)."""
-    graph = coo_matrix((np.ones(a.size, dtype=np.int8), (a, b)), shape=(n, n))
-    return connected_components(graph, directed=False)[1]
+    graph = sp.coo_matrix((np.ones(a.size, dtype=np.int8), (a, b)), shape=(n, n))
+    return sp.csgraph.connected_components(graph, directed=False)[1]
 
 
 def label_plane_plugs(

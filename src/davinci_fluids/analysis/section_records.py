@@ -8,8 +8,8 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-import xarray as xr
 
+from davinci_fluids._lazy import lazy_module
 from davinci_fluids.analysis.channel_records import records_to_variables
 from davinci_fluids.analysis.plugs2d import (
     PlugTracker2D,
@@ -19,6 +19,8 @@ from davinci_fluids.analysis.plugs2d import (
     plug_tolerance_2d,
     psi_2d,
 )
+
+xr = lazy_module("xarray")  # loaded on first use: a validation does not need it
 
 #: plugs.csv columns of a duct run: (units, long_name), per unit length of duct
 PLUG_COLUMNS_2D = {

@@ -12,13 +12,11 @@ from __future__ import annotations
 
 import dataclasses
 import json
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from davinci_fluids._version import __version__
-from davinci_fluids.analysis.growth import End, fit_growth, fit_growth_2d
-from davinci_fluids.analysis.section_records import plug_records
 from davinci_fluids.domains import Channel, Duct, Wall
 from davinci_fluids.domains.duct import load_mask, resample_mask
 from davinci_fluids.errors import ConfigError
@@ -38,6 +36,9 @@ from davinci_fluids.model.material import DaVinciMaterial, Forcing, lithostatic_
 from davinci_fluids.model.profiles import as_profile
 from davinci_fluids.solvers.channel_grid import ChannelGridSolver
 from davinci_fluids.solvers.duct import DuctSolver
+
+if TYPE_CHECKING:
+    from davinci_fluids.analysis.growth import End
 
 
 def _wall(cfg, side: str) -> Wall:
@@ -129,6 +130,9 @@ def _summary_events(ds) -> list:
 def growth_ends(channel, material, t_end: float) -> tuple[End, End]:
     """The two ends of a channel or pipe as the growth fits see them (type, γ_w σ, the wall
     velocity at t = 0 and whether it is steady)."""
+    # the analysis (SciPy) is loaded by the summaries only, so that `davinci validate` and the
+    # build of a run do not pay for it
+    from davinci_fluids.analysis.growth import End
 
     def end(wall, x: float) -> End:
         if channel.periodic:
@@ -144,6 +148,8 @@ def growth_ends(channel, material, t_end: float) -> tuple[End, End]:
 
 def summarize_channel(ds, config: Config) -> dict[str, Any]:
     """summary.json of a channel or pipe run: growth fits with the analytic laws."""
+    from davinci_fluids.analysis.growth import fit_growth
+
     built = kind_of(config).build(config)
     material, channel = built.model["material"], built.domain
     rows = [
@@ -227,6 +233,9 @@ def build_duct(config: Config) -> Built:
 
 def summarize_duct(ds, config: Config) -> dict[str, Any]:
     """summary.json of a duct run: certificates and 2D growth fits."""
+    from davinci_fluids.analysis.growth import fit_growth_2d
+    from davinci_fluids.analysis.section_records import plug_records
+
     built = build_duct(config)
     material, duct = built.model["material"], built.domain
     events = _summary_events(ds)
@@ -268,13 +277,22 @@ import davinci_fluids.io.plane_kind  # noqa: E402, F401
 
 def summarize(ds, config: Config) -> dict[str, Any]:
     """summary.json of a run of any registered kind: growth-law fits per plug, with the
-    analytic values where they exist (``[parameters]`` substituted first)."""
+    analytic values where they exist (``[parameters]`` substituted first), and the run's
+    arrest (:func:`davinci_fluids.analysis.arrest.arrest_summary`: its final state, and since
+    when it was rigid and at rest)."""
+    from davinci_fluids.analysis.arrest import arrest_summary
+
     config = inline_parameters(config)
     kind = kind_of(config)
     if kind.summarize is None:
-        return {"method": ds.attrs.get("method"), "status": ds.attrs.get("status"),
-                "t_end": float(ds.time.values[-1]), "plugs": [], "version": __version__}  # fmt: skip
-    return kind.summarize(ds, config)
+        summary = {"method": ds.attrs.get("method"), "status": ds.attrs.get("status"),
+                   "t_end": float(ds.time.values[-1]), "plugs": [], "version": __version__}  # fmt: skip
+    else:
+        summary = kind.summarize(ds, config)
+    if "plug_id" in ds:  # every built-in kind: when the domain went rigid, and came to rest
+        gravity = float(np.linalg.norm(np.atleast_1d(np.asarray(config.forcing.gravity, float))))
+        summary["arrest"] = arrest_summary(ds, acceleration=gravity)
+    return summary
 
 
 __all__ = ["build_channel", "build_duct", "build_duct_domain", "build_pipe"]

@@ -20,11 +20,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import xarray as xr
 
+from davinci_fluids._lazy import lazy_module
 from davinci_fluids.analysis.channel_records import PLUG_COLUMNS
 from davinci_fluids.analysis.plugs_plane import plane_table_columns as PLUG_COLUMNS_PLANE
 from davinci_fluids.analysis.section_records import PLUG_COLUMNS_2D
+
+xr = lazy_module("xarray")  # loaded on first use: a validation does not need it
 
 
 def atomic_write(path: Path, write: Callable[[Path], None]) -> None:
@@ -81,6 +83,42 @@ def write_netcdf(ds: xr.Dataset, path: Path) -> None:
     atomic_write(path, lambda p: p.write_bytes(data))
 
 
+def write_zarr(ds: xr.Dataset, path: Path) -> None:
+    """A (large, possibly dask-backed) Dataset as a Zarr store, computed chunk by chunk, so
+    that it never has to fit in memory at once; made under a temporary name and moved onto
+    ``path`` in one step (an earlier store at ``path`` is replaced only once the new one is
+    complete). Zarr's default codec compresses every chunk losslessly.
+
+    Computed with the synchronous scheduler for the reason :func:`write_netcdf` gives, and
+    because the chunks are reads of the members' files, which a local thread pool would only
+    contend for.
+    """
+    import shutil
+
+    import dask
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{path.stem}.", suffix=".tmp.zarr", dir=path.parent))
+    old = None
+    try:
+        for variable in ds.variables.values():
+            variable.encoding = {}  # the members' netCDF encodings mean nothing to Zarr
+        with dask.config.set(scheduler="synchronous"):
+            # Zarr format 2: its specification covers the text variables (member configs and
+            # summaries) that format 3 has no stable data type for yet, and every Zarr reader
+            # reads it; consolidated metadata opens the store in one read
+            ds.to_zarr(tmp, mode="w", zarr_format=2, consolidated=True)
+        if path.exists():  # keep the old store until the new one has its name
+            old = path.with_name(f".{path.name}.old-{os.getpid()}")
+            os.replace(path, old)
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            shutil.rmtree(tmp)
+        if old is not None and old.exists():
+            shutil.rmtree(old)
+
+
 def plug_table_csv(ds: xr.Dataset) -> str:
     """The plug records as CSV text, one row per plug per saved time."""
     # the columns of the run's model: a plane run's plugs move in the plane (two velocity
@@ -111,6 +149,18 @@ def _finite(value: Any) -> Any:
     return value
 
 
+#: the Dataset attribute that holds summary.json (compact JSON, non-finite numbers as null)
+SUMMARY_ATTRIBUTE = "summary"
+
+
+def with_summary(ds: xr.Dataset, summary: dict[str, Any]) -> xr.Dataset:
+    """``ds`` with its run summary (the growth fits, certificates and events of summary.json)
+    stored as the ``summary`` attribute, in place: so the Dataset that :func:`davinci_fluids.run`
+    returns, and result.nc, carry the summary themselves (``ds.davinci.summary``)."""
+    ds.attrs[SUMMARY_ATTRIBUTE] = json.dumps(_finite(summary), allow_nan=False)
+    return ds
+
+
 def _fmt(v: Any) -> str:
     if isinstance(v, np.integer | int):
         return str(int(v))
@@ -124,16 +174,17 @@ def write_outputs(
     """Write all products of a run into ``out_dir``; returns the paths written."""
     out = Path(out_dir)
     written = []
-    write_netcdf(ds, out / "result.nc")
-    written.append(out / "result.nc")
-    atomic_write_text(out / "plugs.csv", plug_table_csv(ds))
-    written.append(out / "plugs.csv")
     if figures:
         from davinci_fluids.plotting import skipped_figures
 
         skipped = skipped_figures(ds, summary["plugs"])
         if skipped:
             summary = {**summary, "figures_skipped": skipped}
+    with_summary(ds, summary)  # result.nc carries summary.json too
+    write_netcdf(ds, out / "result.nc")
+    written.append(out / "result.nc")
+    atomic_write_text(out / "plugs.csv", plug_table_csv(ds))
+    written.append(out / "plugs.csv")
     atomic_write_text(
         out / "summary.json", json.dumps(_finite(summary), indent=2, allow_nan=False) + "\n"
     )

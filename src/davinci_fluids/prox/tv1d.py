@@ -5,7 +5,6 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import numpy as np
-from scipy.optimize import brentq
 
 from davinci_fluids.prox._taut_string_kernel import FIXED, RAY, taut_string_kernel
 
@@ -182,6 +181,8 @@ def _periodic(
         return solve(lam_p).copy()
     if seam_jump(-lam_p) <= 0.0:
         return solve(-lam_p).copy()
+    from scipy.optimize import brentq  # periodic channels only: SciPy is not loaded otherwise
+
     s_star = brentq(
         seam_jump,
         -lam_p,

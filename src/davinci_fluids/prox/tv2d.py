@@ -11,7 +11,6 @@ import numba
 import numpy as np
 
 from davinci_fluids.prox import _tv2d_kernel as K
-from davinci_fluids.prox import _tv2d_newton as N
 from davinci_fluids.prox._tv2d_reference import (
     NORM2,
     Problem,
@@ -1008,6 +1007,9 @@ def _newton_refine(s: _Setup, u: np.ndarray, q: np.ndarray, tol: float,
     With ``polish=False`` the refined pair is returned as it is.  Returns ``None`` when there
     is no block or it is too large to pay off.
     """
+    # the sparse LU is SciPy's: loaded on the first refinement, not by every import of tv2d
+    from davinci_fluids.prox import _tv2d_newton as N
+
     inside = s.inside_bool
     w_in = s.w[inside]
     data_range = float(w_in.max() - w_in.min())

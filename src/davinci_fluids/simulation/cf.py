@@ -23,7 +23,10 @@ import tomllib
 from typing import Any
 
 import numpy as np
-import xarray as xr
+
+from davinci_fluids._lazy import lazy_module
+
+xr = lazy_module("xarray")  # loaded on first use: a validation does not need it
 
 CONVENTIONS = "CF-1.10"
 REFERENCES = (

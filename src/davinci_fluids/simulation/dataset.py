@@ -18,12 +18,14 @@ import json
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import xarray as xr
 
+from davinci_fluids._lazy import lazy_module
 from davinci_fluids._toml import dumps as toml_dumps
 from davinci_fluids._version import __version__
 from davinci_fluids.fields import field_arrays
 from davinci_fluids.simulation.cf import apply_cf_conventions
+
+xr = lazy_module("xarray")  # loaded on first use: a validation does not need it
 
 if TYPE_CHECKING:  # pragma: no cover
     from davinci_fluids.simulation.checkpoint import LoopState

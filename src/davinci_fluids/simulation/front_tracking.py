@@ -6,8 +6,8 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-import xarray as xr
 
+from davinci_fluids._lazy import lazy_module
 from davinci_fluids._version import __version__
 from davinci_fluids.analysis.budgets import BUDGET_VARIABLES
 from davinci_fluids.analysis.channel_records import add_psi_speeds, channel_plug_variables
@@ -17,6 +17,8 @@ from davinci_fluids.model.profiles import Profile, ProfileSpec, as_profile
 from davinci_fluids.simulation.cf import apply_cf_conventions
 from davinci_fluids.simulation.schedules import snapshot_times
 from davinci_fluids.simulation.trackers import events_attribute
+
+xr = lazy_module("xarray")  # loaded on first use: a validation does not need it
 
 
 class FrontTrackingSimulation:

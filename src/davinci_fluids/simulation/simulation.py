@@ -18,8 +18,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import xarray as xr
 
+from davinci_fluids._lazy import lazy_module
 from davinci_fluids._progress import progress_bar
 from davinci_fluids.errors import ConfigError, SimulationError
 from davinci_fluids.fields import State, all_finite, copy_state
@@ -37,6 +37,8 @@ from davinci_fluids.simulation.schedules import (
 )
 from davinci_fluids.simulation.trackers import StepContext, Tracker, default_trackers
 from davinci_fluids.solvers.base import Stepper
+
+xr = lazy_module("xarray")  # loaded on first use: a validation does not need it
 
 #: diagnostics trackers by name that a stepper may ask for (``stepper.diagnostics``); filled
 #: by :mod:`davinci_fluids.analysis.trackers` and by extensions (see docs/developer.md)

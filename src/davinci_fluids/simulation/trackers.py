@@ -22,13 +22,15 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import xarray as xr
 
+from davinci_fluids._lazy import lazy_module
 from davinci_fluids.analysis.budgets import Budget, budget_variables
 from davinci_fluids.errors import SimulationError
 from davinci_fluids.fields import copy_state
 from davinci_fluids.simulation.checkpoint import register_record_type
 from davinci_fluids.simulation.schedules import AtSnapshots, EveryStep, Schedule
+
+xr = lazy_module("xarray")  # loaded on first use: a validation does not need it
 
 if TYPE_CHECKING:  # pragma: no cover
     from davinci_fluids.simulation.checkpoint import LoopState

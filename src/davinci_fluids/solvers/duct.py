@@ -31,7 +31,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from scipy import ndimage
 
 from davinci_fluids.analysis.budgets import BudgetIncrement
 from davinci_fluids.domains.duct import Duct
@@ -388,6 +387,8 @@ class DuctSolver:
         Returns ``(q_wall, u, changed)``; ``changed`` means a region was released and the gap
         must be certified again.
         """
+        from scipy import ndimage  # loaded by a run's steps, not by the build of a duct
+
         q_wall = np.array(q_wall)
         if labels is None:
             return q_wall, u, False

@@ -20,9 +20,14 @@ Products of DIR, each written atomically:
   the members' ``--set`` items apply to;
 - ``members.csv``: one row per member: its name, its values, status, error, wall time;
 - ``fits.csv``: the growth-law fits of every member's plugs against the varied values;
+- ``thresholds.csv``: where the final state of the members (flowing, rigid, at rest:
+  :mod:`davinci_fluids.analysis.arrest`) changes between neighbouring values of one varied
+  key, the others fixed: the bracket of the threshold, such as a duct's jamming threshold
+  against gravity or friction (:func:`threshold_rows`);
 - ``sweep.nc``: every member's result.nc stacked along one dimension per varied key (named by
   the key's last part; the full key in the attribute ``key``), or along ``member`` in zip
-  mode; missing and failed members are NaN;
+  mode; missing and failed members are NaN. A large sweep (over :data:`ZARR_FROM` bytes, or
+  ``format="zarr"``) writes ``sweep.zarr`` instead, chunk by chunk;
 - ``sweep_fits.png``: each fitted quantity against each varied key.
 
 A member that fails (bad value, a step that cannot be certified, a crash of its worker) is
@@ -57,6 +62,16 @@ MODES = ("product", "zip")
 WORKER_PRELOAD = ("davinci_fluids.api", "davinci_fluids.runs", "davinci_fluids.studies.sweeps")
 #: the environment variable that names a scheduler when none is given
 SCHEDULER_ENV = "DAVINCI_SCHEDULER"
+#: the stacked product's formats (``sweep(format=...)``, ``davinci sweep --format``)
+FORMATS = ("auto", "netcdf", "zarr")
+NETCDF_PRODUCT = "sweep.nc"
+ZARR_PRODUCT = "sweep.zarr"
+#: ``format="auto"`` writes Zarr above this many bytes of members' data (1 GiB: a NetCDF
+#: product is built in memory, and its writer holds a second copy of the encoded file)
+ZARR_FROM = 2**30
+#: a worker sends its member's Dataset back (saving the sweep a second read of the file)
+#: only below this size; a larger one is read from disk, lazily where the product is Zarr
+RETURN_DATASET_BELOW = 64 * 2**20
 
 
 @dataclass
@@ -69,8 +84,12 @@ class Member:
     error: str = ""
     seconds: float = float("nan")
     fits: list[dict[str, Any]] = field(default_factory=list)
+    #: summary.json's ``arrest``: the final state (flowing, rigid, at_rest) and its onsets
+    arrest: dict[str, Any] = field(default_factory=dict)
     #: the member's result.nc, read by the worker that ran it (None: read it from disk)
     data: Any = field(default=None, repr=False)
+    #: the in-memory size of the member's result.nc (None: not known yet)
+    nbytes: int | None = None
 
     def overrides(self) -> list[str]:
         """The ``--set`` items that make this member from the base config."""
@@ -196,7 +215,7 @@ def run_member(config_path: str, overrides: list[str], out: str) -> dict[str, An
 
     started = time.perf_counter()
     out_dir = Path(out)
-    record: dict[str, Any] = {"status": "failed", "error": "", "fits": []}
+    record: dict[str, Any] = {"status": "failed", "error": "", "fits": [], "arrest": {}}
     try:
         resume = (out_dir / CHECKPOINT_NAME).exists()
         # the arguments of: davinci run CONFIG --set ... --out OUT --quiet --overwrite
@@ -216,15 +235,17 @@ def run_member(config_path: str, overrides: list[str], out: str) -> dict[str, An
         else:
             status = manifest.status if manifest is not None else f"exit code {code}"
             record["error"] = status
-        summary = out_dir / "summary.json"
-        if summary.is_file():
-            record["fits"] = json.loads(summary.read_text()).get("plugs", [])
+        record["fits"], record["arrest"] = _member_summary(out_dir)
         if record["status"] == "complete":
             import xarray as xr
 
             # read here, on the worker, in parallel with the other members: the sweep stacks
-            # it without opening every result.nc again one after the other
-            record["dataset"] = xr.load_dataset(out_dir / "result.nc", engine="h5netcdf")
+            # it without opening every result.nc again one after the other (unless it is
+            # large: then the sweep reads it itself, lazily)
+            with xr.open_dataset(out_dir / "result.nc", engine="h5netcdf") as ds:
+                record["nbytes"] = int(ds.nbytes)
+                if record["nbytes"] < RETURN_DATASET_BELOW:
+                    record["dataset"] = ds.load()
     except ConfigError as exc:
         record["error"] = f"bad value: {exc}"
     except Exception as exc:  # noqa: BLE001 - a member's failure is its record, not the sweep's
@@ -286,6 +307,7 @@ def sweep(
     workers: int | None = None,
     resume: bool = False,
     progress: bool | None = None,
+    format: str = "auto",  # noqa: A002 - the CLI's --format
 ) -> Any:
     """Run a parameter sweep and return its stacked Dataset (also written to ``out_dir``).
 
@@ -301,6 +323,9 @@ def sweep(
     resume : continue the sweep in ``out_dir`` (its own ``sweep.json``): only the members that
         are missing, unfinished or failed run again.
     progress : a progress bar over members (default: when stderr is a terminal).
+    format : the stacked product: ``"netcdf"`` (``sweep.nc``, built in memory), ``"zarr"``
+        (``sweep.zarr``, written chunk by chunk from the members' files, never all in memory)
+        or ``"auto"`` (Zarr when the members together hold more than :data:`ZARR_FROM` bytes).
 
     Returns
     -------
@@ -313,6 +338,8 @@ def sweep(
     out = Path(out_dir)
     if workers is not None and workers < 1:  # refused before anything on disk is touched
         raise ConfigError("--workers", f"must be at least 1, got {workers}")
+    if format not in FORMATS:
+        raise ConfigError("--format", f"must be one of {', '.join(FORMATS)}, got {format!r}")
     if resume:
         if config is not None or vary:
             raise ConfigError("--resume", "takes the sweep from DIR/sweep.json; do not pass "
@@ -340,12 +367,12 @@ def sweep(
         for m in members:
             if member_is_done(out / MEMBERS_DIR / m.name):  # kept as it is
                 m.status, m.seconds = "complete", seconds.get(m.name, m.seconds)
-                m.fits = _member_fits(out / MEMBERS_DIR / m.name)
+                m.fits, m.arrest = _member_summary(out / MEMBERS_DIR / m.name)
             else:
                 todo.append(m)
         if todo:
             _run_members(spec, members, todo, out, scheduler, workers, progress)
-        _write_products(spec, members, out)
+        _write_products(spec, members, out, format)
     return _open_result(out)
 
 
@@ -385,7 +412,8 @@ def _run_members(spec, members, todo, out, scheduler, workers, progress) -> None
                           f"{exc}", "fits": []}  # fmt: skip
             m.status, m.error = record["status"], record.get("error", "")
             m.seconds, m.fits = record.get("seconds", float("nan")), record.get("fits", [])
-            m.data = record.get("dataset")
+            m.arrest = record.get("arrest", {})
+            m.data, m.nbytes = record.get("dataset"), record.get("nbytes")
             bar.update(1)
             bar.set_postfix_str(f"{m.name} {m.status}")
             _write_members(spec, members, out, partial=True)  # the table so far
@@ -406,9 +434,11 @@ def _previous_seconds(out: Path) -> dict[str, float]:
         return {r["name"]: float(r.get("seconds") or "nan") for r in csv.DictReader(fh)}
 
 
-def _member_fits(out: Path) -> list[dict[str, Any]]:
+def _member_summary(out: Path) -> tuple[list[dict[str, Any]], dict[str, Any]]:
+    """A member's growth fits and arrest, from its summary.json (none if it has none)."""
     path = out / "summary.json"
-    return json.loads(path.read_text()).get("plugs", []) if path.is_file() else []
+    summary = json.loads(path.read_text()) if path.is_file() else {}
+    return summary.get("plugs", []), summary.get("arrest", {})
 
 
 def _write_csv(path: Path, header: Sequence[str], rows) -> None:
@@ -425,10 +455,55 @@ def _write_csv(path: Path, header: Sequence[str], rows) -> None:
 
 def _write_members(spec: SweepSpec, members: Sequence[Member], out: Path, *, partial=False):
     """members.csv (one row per member; during a run, the members finished so far)."""
-    _write_csv(out / "members.csv", ["name", *spec.vary, "status", "error", "seconds", "dir"],
+    _write_csv(out / "members.csv", ["name", *spec.vary, "status", "error", "seconds", "dir",
+                                     *ARREST_COLUMNS],
                ([m.name, *(toml_value(m.values[k]) for k in spec.vary), m.status, m.error,
-                 f"{m.seconds:.3f}", f"{MEMBERS_DIR}/{m.name}"]
+                 f"{m.seconds:.3f}", f"{MEMBERS_DIR}/{m.name}",
+                 *(m.arrest.get(c) for c in ARREST_COLUMNS)]
                 for m in members if not (partial and m.status == "missing")))  # fmt: skip
+
+
+#: members.csv's columns from a member's summary.json ``arrest``
+ARREST_COLUMNS = ("state", "rigid_since", "at_rest_since")
+#: thresholds.csv's columns after the key and the other keys' values
+THRESHOLD_COLUMNS = ("below", "above", "state_below", "state_above", "estimate", "half_width")
+
+
+def threshold_rows(spec: SweepSpec, members: Sequence[Member]) -> list[dict[str, Any]]:
+    """Where the members' final state changes along one varied key: one row per pair of
+    neighbouring values of the key (sorted, numbers only) whose complete members, with the
+    same values of every other key, end in different states (flowing, rigid, at_rest).
+
+    The threshold lies in [below, above]; ``estimate`` is the midpoint and ``half_width`` the
+    bracket's half-width, so refining the values near it refines the threshold. In zip mode
+    the keys change together: the pairs are taken along each key with the others ignored.
+    A state is the one at ``t_end``: a flow that would arrest later counts as flowing.
+    """
+    rows = []
+    for key in spec.vary:
+        others = [k for k in spec.vary if k != key] if spec.mode == "product" else []
+        groups: dict[tuple, list[Member]] = {}
+        for m in members:
+            value = m.values[key]
+            if m.status != "complete" or not m.arrest.get("state"):
+                continue
+            if isinstance(value, bool) or not isinstance(value, int | float):
+                continue
+            groups.setdefault(tuple(toml_value(m.values[k]) for k in others), []).append(m)
+        for group in groups.values():
+            group.sort(key=lambda m: m.values[key])
+            fixed = {k: group[0].values[k] for k in others}
+            for a, b in itertools.pairwise(group):
+                if a.arrest["state"] == b.arrest["state"] or a.values[key] == b.values[key]:
+                    continue
+                lo, hi = float(a.values[key]), float(b.values[key])
+                rows.append({
+                    "key": key, "others": fixed,
+                    "below": lo, "above": hi, "state_below": a.arrest["state"],
+                    "state_above": b.arrest["state"], "estimate": 0.5 * (lo + hi),
+                    "half_width": 0.5 * (hi - lo),
+                })  # fmt: skip
+    return rows
 
 
 #: the columns of fits.csv after the member's values (keys of summary.json's plug fits)
@@ -444,16 +519,32 @@ def fit_rows(spec: SweepSpec, members: Sequence[Member]) -> list[dict[str, Any]]
             for m in members for fit in m.fits]  # fmt: skip
 
 
-def _write_products(spec: SweepSpec, members: list[Member], out: Path) -> None:
-    """members.csv, fits.csv, sweep.nc and sweep_fits.png (each atomically)."""
-    from davinci_fluids.io.output import atomic_write, write_netcdf
+def _write_products(spec: SweepSpec, members: list[Member], out: Path, fmt: str) -> None:
+    """members.csv, fits.csv, thresholds.csv, sweep.nc (or sweep.zarr) and sweep_fits.png
+    (each atomically); ``fmt`` as :func:`sweep`'s ``format``."""
+    import shutil
+
+    from davinci_fluids.io.output import atomic_write, write_netcdf, write_zarr
     from davinci_fluids.plotting.sweep import plot_sweep_fits
 
     _write_members(spec, members, out)
     rows = fit_rows(spec, members)
     header = ["name", *spec.vary, *FIT_COLUMNS]
     _write_csv(out / "fits.csv", header, ([r[c] for c in header] for r in rows))
-    write_netcdf(stack_members(spec, members, out), out / "sweep.nc")
+    thresholds = threshold_rows(spec, members)
+    _write_csv(out / "thresholds.csv", ["key", "others", *THRESHOLD_COLUMNS],
+               ([t["key"], json.dumps(t["others"]), *(t[c] for c in THRESHOLD_COLUMNS)]
+                for t in thresholds))  # fmt: skip
+    zarr = fmt == "zarr" or (fmt == "auto" and _stacked_bytes(members, out) > ZARR_FROM)
+    stacked = stack_members(spec, members, out, lazy=zarr)
+    stacked.attrs["thresholds"] = json.dumps(thresholds)
+    if zarr:
+        write_zarr(stacked, out / ZARR_PRODUCT)
+        (out / NETCDF_PRODUCT).unlink(missing_ok=True)  # an earlier, smaller state's product
+    else:
+        write_netcdf(stacked, out / NETCDF_PRODUCT)
+        if (out / ZARR_PRODUCT).exists():
+            shutil.rmtree(out / ZARR_PRODUCT)
     figure = out / "sweep_fits.png"
     fig = plot_sweep_fits(rows, list(spec.vary))
     if fig is not None:
@@ -470,16 +561,19 @@ def _coordinate(value: Any) -> Any:
 #: the variables a sweep adds to its members' data
 MEMBER_VARS = {
     "member_config": "member effective config (TOML)",
+    "member_summary": "member summary.json (JSON: growth fits, thresholds, certificates)",
     "member_status": "member status (complete, or the error)",
     "member_name": "member run directory under members/",
 }
 
 
-def stack_members(spec: SweepSpec, members: Sequence[Member], out: Path):
+def stack_members(spec: SweepSpec, members: Sequence[Member], out: Path, *, lazy: bool = False):
     """Every finished member's result.nc along one dimension per varied key (``member`` in zip
     mode).  Dimensions of the members' own that have no coordinate (``plug_record``) are
-    padded to the longest member; values a member lacks are NaN.  Each member's config text
-    and status are the variables ``member_config`` and ``member_status``."""
+    padded to the longest member; values a member lacks are NaN.  Each member's config text,
+    summary and status are the variables ``member_config``, ``member_summary`` and
+    ``member_status``.  ``lazy``: the members' files are opened with dask (chunk by chunk, as
+    the Zarr store is written), not read into memory."""
     import numpy as np
     import xarray as xr
 
@@ -489,7 +583,8 @@ def stack_members(spec: SweepSpec, members: Sequence[Member], out: Path):
         if m.status == "complete" and m.data is not None:
             loaded[m.name] = m.data
         elif m.status == "complete" and path.is_file():
-            loaded[m.name] = xr.load_dataset(path, engine="h5netcdf")
+            loaded[m.name] = (xr.open_dataset(path, engine="h5netcdf", chunks={}) if lazy
+                              else xr.load_dataset(path, engine="h5netcdf"))  # fmt: skip
     taken = {str(n) for ds in loaded.values() for n in ds.variables} | {*MEMBER_VARS, "member"}
     dims = spec.dims(taken)
     parts, padded = [], set()
@@ -503,6 +598,7 @@ def stack_members(spec: SweepSpec, members: Sequence[Member], out: Path):
                     ds = ds.assign_coords({dim: np.arange(ds.sizes[dim])})
                     padded.add(dim)
             ds["member_config"] = ds.attrs.get("config", "")
+            ds["member_summary"] = ds.attrs.get("summary", "")
         ds["member_status"] = m.status if m.status == "complete" else f"{m.status}: {m.error}"
         ds["member_name"] = m.name
         parts.append(ds.expand_dims(member=1).assign_coords(
@@ -525,7 +621,8 @@ def stack_members(spec: SweepSpec, members: Sequence[Member], out: Path):
     stacked.attrs.update(
         sweep_mode=spec.mode, sweep_keys=json.dumps(list(spec.vary)), base_config=spec.base,
         members=json.dumps([{"name": m.name, **{k: _coordinate(v) for k, v in m.values.items()},
-                             "status": m.status, "error": m.error} for m in members]),
+                             "status": m.status, "error": m.error,
+                             "state": m.arrest.get("state")} for m in members]),
     )  # fmt: skip
     for name, long_name in MEMBER_VARS.items():
         if name in stacked:  # (no member_config where no member finished)
@@ -537,7 +634,26 @@ def stack_members(spec: SweepSpec, members: Sequence[Member], out: Path):
 def _open_result(out: Path):
     import xarray as xr
 
-    return xr.load_dataset(out / "sweep.nc", engine="h5netcdf")
+    if (out / ZARR_PRODUCT).exists():  # a large sweep: opened lazily, read on demand
+        return xr.open_zarr(out / ZARR_PRODUCT)
+    return xr.load_dataset(out / NETCDF_PRODUCT, engine="h5netcdf")
+
+
+def _stacked_bytes(members: Sequence[Member], out: Path) -> int:
+    """The in-memory size of the stacked members (before padding): each member's from its
+    record, or from its file's metadata (a member kept from an earlier run of the sweep)."""
+    import xarray as xr
+
+    total = 0
+    for m in members:
+        path = out / MEMBERS_DIR / m.name / "result.nc"
+        if m.status != "complete":
+            continue
+        if m.nbytes is None and path.is_file():
+            with xr.open_dataset(path, engine="h5netcdf") as ds:
+                m.nbytes = int(ds.nbytes)
+        total += m.nbytes or 0
+    return total
 
 
 __all__ = ["Member", "SweepSpec", "parse_vary", "run_member", "stack_members", "sweep"]
