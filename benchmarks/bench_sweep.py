@@ -2,16 +2,20 @@
 against ``concurrent.futures`` on the same machine, in one run; and the start-up costs.
 
 Every path runs the same member function (:func:`davinci_fluids.studies.sweeps.run_member`,
-which is ``davinci run BASE --set KEY=VALUE --out DIR`` without a new process), so the
-ratios measure the scheduling, not different work:
+which is ``davinci run BASE --set KEY=VALUE --out DIR`` without a new process) and then makes
+the same products (members.csv, fits.csv, thresholds.csv, sweep.nc, sweep_fits.png: the
+sweep's own ``_write_products``), so the ratios measure the scheduling, not different work:
 
 - plain loop: the 16 members one after the other in this process (warm: numba's kernels are
-  loaded once);
-- ``concurrent.futures.ProcessPoolExecutor`` with as many processes as cores;
+  loaded once), then the products;
+- ``concurrent.futures.ProcessPoolExecutor`` with as many processes as cores (forked from this
+  warm process), then the products;
 - ``davinci_fluids.sweep`` on a local Dask cluster (as many single-threaded worker processes
-  as cores), cluster start and the stacked products (sweep.nc, fits.csv, figure) included;
-  and the same sweep with a single worker, whose time over the plain loop's, per member, is
-  the Dask path's overhead per member.
+  as cores) that it starts and stops itself, as ``davinci sweep`` does;
+- the same on a local cluster started before the clock (``scheduler=`` its address: a
+  notebook's or a cluster's long-lived scheduler), which separates the cluster's start;
+- and the sweep with a single worker (its own cluster), whose time over the plain loop's, per
+  member, is the Dask path's overhead per member.
 
 Then the start-up: ``import davinci_fluids`` and ``import davinci_fluids.api`` in a fresh
 interpreter, and ``davinci --version`` / ``davinci validate`` as processes (median of 5).
@@ -42,6 +46,7 @@ from cli_helpers import SMALL  # noqa: E402  (the tests' small channel)
 
 import davinci_fluids as dv
 from davinci_fluids.io.config import apply_overrides, config_to_toml, parse_config
+from davinci_fluids.studies import sweeps
 from davinci_fluids.studies.sweeps import SweepSpec, run_member
 
 RESULTS = Path(__file__).resolve().parent / "RESULTS.md"
@@ -60,28 +65,52 @@ def _members(n: int) -> tuple[SweepSpec, list]:
     return spec, spec.members()
 
 
-def _loop(base: Path, members, out: Path) -> float:
-    t0 = time.perf_counter()
-    for m in members:
-        record = run_member(str(base), m.overrides(), str(out / m.name))
+def _products(spec: SweepSpec, records: list[dict], out: Path) -> None:
+    """The sweep's products from the members' records, as ``dv.sweep`` makes them."""
+    members = spec.members()
+    for m, record in zip(members, records, strict=True):
         assert record["status"] == "complete", record
+        m.status, m.seconds, m.fits = "complete", record["seconds"], record["fits"]
+        m.arrest, m.data, m.nbytes = record["arrest"], record.get("dataset"), record["nbytes"]
+    # the members' directories are where the sweep keeps them: out/members/NAME
+    sweeps._write_products(spec, members, out, "auto")
+
+
+def _loop(base: Path, spec: SweepSpec, out: Path) -> float:
+    t0 = time.perf_counter()
+    records = [run_member(str(base), m.overrides(), str(out / sweeps.MEMBERS_DIR / m.name))
+               for m in spec.members()]  # fmt: skip
+    _products(spec, records, out)
     return time.perf_counter() - t0
 
 
-def _futures(base: Path, members, out: Path, workers: int) -> float:
+def _futures(base: Path, spec: SweepSpec, out: Path, workers: int) -> float:
+    members = spec.members()
     t0 = time.perf_counter()
     with ProcessPoolExecutor(max_workers=workers) as pool:
         records = list(pool.map(run_member, [str(base)] * len(members),
                                 [m.overrides() for m in members],
-                                [str(out / m.name) for m in members]))  # fmt: skip
-    assert all(r["status"] == "complete" for r in records), records
+                                [str(out / sweeps.MEMBERS_DIR / m.name) for m in members]))  # fmt: skip
+    _products(spec, records, out)
     return time.perf_counter() - t0
 
 
-def _dask(base: Path, spec: SweepSpec, out: Path, workers: int) -> float:
+def _dask(base: Path, spec: SweepSpec, out: Path, workers: int, scheduler=None) -> float:
     t0 = time.perf_counter()
-    dv.sweep(base, spec.vary, out, workers=workers, progress=False)
+    dv.sweep(base, spec.vary, out, workers=workers, progress=False, scheduler=scheduler)
     return time.perf_counter() - t0
+
+
+def _dask_warm(base: Path, spec: SweepSpec, out: Path, workers: int) -> float:
+    """The sweep on a local cluster (the one ``dv.sweep`` would start) started beforehand."""
+    client = sweeps._client(None, workers, len(spec.members()))
+    try:
+        client.wait_for_workers(workers)
+        return _dask(base, spec, out, workers, scheduler=client.cluster.scheduler_address)
+    finally:
+        cluster = client.cluster
+        client.close()
+        cluster.close()
 
 
 def _median_process(argv: list[str], n: int = 5) -> float:
@@ -113,20 +142,22 @@ def main() -> None:
             run_member(str(base), members[0].overrides(), str(tmp / f"warm{len(results)}"))
             out = tmp / f"size{len(results)}"
             results[label] = {
-                "plain loop (this process)": _loop(base, members, out / "loop"),
-                f"concurrent.futures, {cores} processes": _futures(base, members, out / "fut",
+                "plain loop (this process)": _loop(base, spec, out / "loop"),
+                f"concurrent.futures, {cores} processes": _futures(base, spec, out / "fut",
                                                                    cores),
-                f"davinci_fluids.sweep, Dask local cluster, {cores} workers": _dask(
+                f"davinci_fluids.sweep, its own Dask local cluster, {cores} workers": _dask(
                     base, spec, out / "dask", cores),
-                "davinci_fluids.sweep, Dask local cluster, 1 worker": _dask(
+                f"davinci_fluids.sweep, a running Dask local cluster, {cores} workers":
+                    _dask_warm(base, spec, out / "daskwarm", cores),
+                "davinci_fluids.sweep, its own Dask local cluster, 1 worker": _dask(
                     base, spec, out / "dask1", 1),
             }  # fmt: skip
         py = sys.executable
         davinci = [py, "-m", "davinci_fluids"]
         startup = {
             "import davinci_fluids": _median_process([py, "-c", "import davinci_fluids"]),
-            "import davinci_fluids.api (NumPy, numba kernels, xarray)": _median_process(
-                [py, "-c", "import davinci_fluids.api"]),
+            "import davinci_fluids.api (NumPy, pydantic, numba; xarray and SciPy's analysis "
+            "on first use)": _median_process([py, "-c", "import davinci_fluids.api"]),
             "python -c pass (the interpreter alone)": _median_process([py, "-c", "pass"]),
             "davinci --version": _median_process([*davinci, "--version"]),
             "davinci validate (a 200-cell channel)": _median_process(
@@ -142,12 +173,14 @@ def main() -> None:
         f"- Python {platform.python_version()}, davinci-fluids {dv.__version__}",
         f"- {n} members of the channel of `tests/cli_helpers.SMALL` (6 snapshots, no figures) "
         f"at two sizes, friction 0.2 to {0.2 + 0.05 * (n - 1):.2f}; every path calls "
-        "`run_member` (the CLI's run path). The load estimate counts the workers of the "
-        "futures and Dask paths as other processes, so its warning does not apply here.",
+        "`run_member` (the CLI's run path) and makes the sweep's products (members.csv, "
+        "fits.csv, thresholds.csv, sweep.nc, sweep_fits.png). The load estimate counts the "
+        "workers of the futures and Dask paths as other processes, so its warning does not "
+        "apply here.",
     ]
     for label, times in results.items():
         loop = times["plain loop (this process)"]
-        one = times["davinci_fluids.sweep, Dask local cluster, 1 worker"]
+        one = times["davinci_fluids.sweep, its own Dask local cluster, 1 worker"]
         lines += ["", f"**{label}**", "",
                   "| path | wall s | members / s | × plain loop throughput |",
                   "|---|---:|---:|---:|"]  # fmt: skip
@@ -155,8 +188,17 @@ def main() -> None:
             f"| {name} | {t:.2f} | {n / t:.2f} | {loop / t:.2f} |" for name, t in times.items()
         ]
         lines += ["", f"Dask path overhead per member (1-worker sweep minus plain loop, over {n}):"
-                  f" {(one - loop) / n * 1e3:.0f} ms, cluster start, worker start-up and the stacked"
-                  f" products included; a member takes {loop / n * 1e3:.0f} ms in the warm loop."]  # fmt: skip
+                  f" {(one - loop) / n * 1e3:.0f} ms, cluster start and worker start-up included;"
+                  f" a member takes {loop / n * 1e3:.0f} ms in the warm loop, products included."]  # fmt: skip
+    lines += ["", "Reading: the futures path forks its processes from this warm process, so it pays no "
+              "start-up; a Dask sweep that starts its own cluster pays the cluster's start (the "
+              "fork server, a fresh interpreter that imports the package, xarray, SciPy and the "
+              "channel's kernel once for all workers, then the scheduler and one nanny per "
+              "worker: the difference between its two rows), which a long-lived cluster "
+              "(`--scheduler` / `DAVINCI_SCHEDULER`, or a notebook's) pays once. Forking the "
+              "workers from the sweep's own process, as the futures path does, is not done: that "
+              "process runs Dask's event-loop threads, and a fork of a threaded process can "
+              "deadlock."]  # fmt: skip
     lines += ["", "| start-up (median of 5 processes) | s |", "|---|---:|"]
     lines += [f"| {name} | {t:.3f} |" for name, t in startup.items()]
     text = "\n".join(lines)

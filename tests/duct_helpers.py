@@ -1,6 +1,7 @@
 """Shared by the duct tests: one duct run through the time loop, and the paraboloid's plug."""
 
 import davinci_fluids as dv
+from davinci_fluids.analysis.plug_table import plug_table
 from davinci_fluids.geometry.duct import Duct
 from davinci_fluids.solvers.duct import DuctSolver
 
@@ -21,8 +22,8 @@ def paraboloid_radius_2d(n, radius=0.7):
     duct = Duct.disk(radius, (n, n))
     _, ds = duct_run(duct, gravity=9.81, friction=0.5, v0="1 - 0.5*(x**2 + y**2)/0.25")
     centre = (
-        (ds.plug_centroid_x.values**2 + ds.plug_centroid_y.values**2 < duct.dx**2)
-        & (ds.plug_time.values >= 0.02)
-        & (ds.plug_touches_wall.values == 0)  # not the wall's ring plug (same centroid)
+        (plug_table(ds)["centroid_x"] ** 2 + plug_table(ds)["centroid_y"] ** 2 < duct.dx**2)
+        & (plug_table(ds)["time"] >= 0.02)
+        & (plug_table(ds)["touches_wall"] == 0)  # not the wall's ring plug (same centroid)
     )
-    return ds.plug_time.values[centre], ds.plug_equivalent_radius.values[centre], ds
+    return plug_table(ds)["time"][centre], plug_table(ds)["equivalent_radius"][centre], ds

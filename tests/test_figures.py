@@ -12,6 +12,7 @@ from cli_helpers import SMALL, write
 from matplotlib.figure import Figure
 
 from davinci_fluids import cli
+from davinci_fluids.analysis.plug_table import plug_table
 from davinci_fluids.plotting import (
     plot_flow_rate,
     plot_plug_diagram,
@@ -66,7 +67,7 @@ def test_a_channel_writes_its_plug_diagram_and_a_run_without_growth_says_so(tmp_
     with xr.open_dataset(out / "result.nc") as ds:
         fig = plot_plug_diagram(ds)
     # one filled band per plug record and snapshot span, coloured by plug id
-    assert len(fig.axes[0].collections) >= ds.sizes["plug_record"]
+    assert len(fig.axes[0].collections) >= len(plug_table(ds)["time"])
 
 
 def test_the_maps_share_one_colour_scale_and_mark_the_cells_at_rest(tmp_path):

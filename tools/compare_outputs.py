@@ -268,10 +268,17 @@ def _open(path: Path) -> xr.Dataset:
         return ds.load()
 
 
+#: attributes that hold an input file's path (the CF scalar copy of ``[geometry] mask``):
+#: compared by file name, as the config's mask is, since a clone elsewhere has another path
+PATH_ATTRS = frozenset({"geometry_mask"})
+
+
 def _compare_attr(cmp: Comparison, where: str, key: str, ref: Any, new: Any, rtol: float) -> None:
     if key == "config" and isinstance(ref, str) and isinstance(new, str):
         _compare_config_text(cmp, where, ref, new)
         return
+    if key in PATH_ATTRS and isinstance(ref, str) and isinstance(new, str):
+        ref, new = Path(ref).name, Path(new).name
     if isinstance(ref, str):
         if not isinstance(new, str):
             cmp.diff(f"{where}: expected text, got {type(new).__name__} {new!r}")
@@ -360,8 +367,51 @@ def compare_netcdf(cmp: Comparison, ref_path: Path, new_path: Path) -> None:
     compare_datasets(cmp, _open(ref_path), _open(new_path))
 
 
+#: the note the keyed plug table's long names gained (issue 12)
+KEYED_NOTE = " (NaN where the plug does not exist)"
+
+
+def _sorted_records(ds: xr.Dataset) -> xr.Dataset:
+    """A flattened plug table (``plug_record``) in the order (time, plug_id): the order of a
+    keyed table, which has no other."""
+    if "plug_record" not in ds.dims or "plug_time" not in ds:
+        return ds
+    order = np.lexsort((ds["plug_plug_id"].values, ds["plug_time"].values))
+    return ds.isel(plug_record=order)
+
+
+def _flattened_like(new: xr.Dataset, ref: xr.Dataset) -> xr.Dataset:
+    """A keyed plug table (``time`` × ``plug``, issue 12) as the flattened one of a reference
+    written before it, so that an older reference judges the new values: the records in
+    (time, plug_id) order, the keys' attributes as the reference's, the long names without
+    the keyed layout's note."""
+    if "plug" not in new.dims or "plug_record" not in ref.dims:
+        return new
+    from davinci_fluids.analysis.plug_table import plug_table
+
+    table = plug_table(new)
+    keyed = [n for n in new.data_vars if new[n].dims == ("time", "plug")]
+    attrs = {n: dict(new[n].attrs) for n in keyed}
+    out = new.drop_vars([*keyed, "plug"])
+    for column, values in table.items():
+        name = f"plug_{column}"
+        a = (
+            dict(ref[name].attrs)
+            if column in ("time", "plug_id") and name in ref
+            else attrs.get(name, {})
+        )
+        if "long_name" in a:
+            a["long_name"] = str(a["long_name"]).replace(KEYED_NOTE, "")
+        out[name] = xr.DataArray(values, dims=("plug_record",), attrs=a)
+    return out
+
+
 def compare_datasets(cmp: Comparison, ref: xr.Dataset, new: xr.Dataset) -> None:
-    """Compare two loaded result datasets into ``cmp`` (its ``method`` and ``rtol`` set)."""
+    """Compare two loaded result datasets into ``cmp`` (its ``method`` and ``rtol`` set).
+
+    A reference with the flattened plug table and a new run with the keyed one are compared
+    record by record (:func:`_flattened_like`)."""
+    ref, new = _sorted_records(ref), _sorted_records(_flattened_like(new, ref))
     duct = cmp.method == "duct"
     rtol = cmp.rtol
     for dim, size in ref.sizes.items():
@@ -404,9 +454,17 @@ def compare_datasets(cmp: Comparison, ref: xr.Dataset, new: xr.Dataset) -> None:
 
 
 def _read_csv(path: Path) -> tuple[list[str], list[list[str]]]:
+    """The header and the rows, in (time, plug_id) order: a plug table's records have no other
+    (the keyed table of issue 12 writes them so; older files in the order plugs were found)."""
     with path.open(newline="", encoding="utf-8") as f:
         rows = list(csv.reader(f))
-    return (rows[0], rows[1:]) if rows else ([], [])
+    if not rows:
+        return [], []
+    head, body = rows[0], rows[1:]
+    if "time" in head and "plug_id" in head:
+        t, p = head.index("time"), head.index("plug_id")
+        body.sort(key=lambda r: (float(r[t]), int(r[p])))
+    return head, body
 
 
 def _column_values(cells: list[str]) -> np.ndarray | None:

@@ -24,6 +24,8 @@ from typing import Any
 
 import xarray as xr
 
+from davinci_fluids.analysis.plug_table import has_plug_table, plug_table
+
 #: the figures ``plot`` draws
 FIGURES = ("velocity", "growth")
 
@@ -38,8 +40,9 @@ class DavinciAccessor:
     def _one_run(self, what: str) -> xr.Dataset:
         ds = self._ds
         extra = [d for d in ds.dims if d not in {"time", "x", "y", "x_face", "y_face", "step",
-                                                "plug_record", "nv"} and not d.endswith("_component")]  # fmt: skip
-        if extra or "plug_time" not in ds:
+                                                "plug", "plug_record", "nv"}
+                 and not d.endswith("_component")]  # fmt: skip
+        if extra or not has_plug_table(ds):
             raise ValueError(
                 f"{what} needs one run's Dataset (result.nc); this one has dimensions "
                 f"{', '.join(map(str, extra)) or 'and no plug table'}: select one member "
@@ -57,8 +60,10 @@ class DavinciAccessor:
             return json.loads(str(text))
         from davinci_fluids.io.config import parse_config
         from davinci_fluids.io.kinds import summarize
+        from davinci_fluids.io.output import summary_json
 
-        return summarize(self._one_run("summary"), parse_config(self.config))
+        summary = summarize(self._one_run("summary"), parse_config(self.config))
+        return json.loads(summary_json(summary))  # the stored form: NaN as None, lists
 
     @property
     def config(self) -> dict[str, Any]:
@@ -68,13 +73,10 @@ class DavinciAccessor:
     def plugs(self) -> Any:
         """The plug table as a pandas DataFrame indexed by (time, plug_id), one column per
         plug-table variable without its ``plug_`` prefix (plugs.csv as a table)."""
-        ds = self._one_run("plugs()")
-        columns = {str(n)[len("plug_"):]: ds[n].values for n in ds.data_vars
-                   if str(n).startswith("plug_") and ds[n].dims == ("plug_record",)}  # fmt: skip
-        frame = xr.Dataset({k: ("plug_record", v) for k, v in columns.items()}).to_dataframe()
-        frame = frame[frame["time"].notna()]  # a sweep member's padding
-        frame["plug_id"] = frame["plug_id"].astype(int)
-        return frame.set_index(["time", "plug_id"]).sort_index()
+        import pandas as pd
+
+        table = plug_table(self._one_run("plugs()"))
+        return pd.DataFrame(table).set_index(["time", "plug_id"]).sort_index()
 
     def growth(self) -> list[dict[str, Any]]:
         """The growth-law fits (summary.json's ``plugs``), recomputed from this Dataset and

@@ -128,6 +128,7 @@ def _info(args) -> int:
     import numpy as np
     import xarray as xr
 
+    from davinci_fluids.analysis.plug_table import plug_table
     from davinci_fluids.io.rundir import read_manifest
 
     out, result = _run_directory(args.dir)
@@ -155,7 +156,8 @@ def _info(args) -> int:
         kinds = [e[1] for e in events]
         counts = ", ".join(f"{kinds.count(k)} {k}" + ("s" if kinds.count(k) != 1 else "")
                            for k in sorted(set(kinds))) or "none"  # fmt: skip
-        lines.append(f"  plugs: {ds.sizes.get('plug_record', 0)} records; events: {counts}")
+        records = len(plug_table(ds)["time"])
+        lines.append(f"  plugs: {records} records; events: {counts}")
     summary = out / "summary.json"
     if summary.is_file():
         for fit in json.loads(summary.read_text()).get("plugs", []):

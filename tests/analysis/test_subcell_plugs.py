@@ -15,6 +15,7 @@ import pytest
 from scipy.ndimage import map_coordinates
 
 import davinci_fluids as dv
+from davinci_fluids.analysis.plug_table import plug_table
 from davinci_fluids.analysis.plugs2d import subcell_plug_fraction
 
 pytestmark = pytest.mark.exact
@@ -82,11 +83,11 @@ def test_the_subcell_radius_of_the_free_disc_plug_meets_the_law(cells):
     assert abs(r_sub / R_LAW - 1) <= bound
     assert abs(r_sub - R_LAW) < abs(r_cells - R_LAW)  # and better than the fused cells
     # the plug table reports it too
-    last = ds.plug_time.values == ds.plug_time.values.max()
+    last = plug_table(ds)["time"] == plug_table(ds)["time"].max()
     pid = ds.plug_id.values[-1][cells // 2, cells // 2]
-    k = int(np.flatnonzero(last & (ds.plug_plug_id.values == pid))[0])
-    assert ds.plug_subcell_equivalent_radius.values[k] == pytest.approx(r_sub, rel=1e-12)
-    assert ds.plug_equivalent_radius.values[k] == pytest.approx(r_cells, rel=1e-12)
+    k = int(np.flatnonzero(last & (plug_table(ds)["plug_id"] == pid))[0])
+    assert plug_table(ds)["subcell_equivalent_radius"][k] == pytest.approx(r_sub, rel=1e-12)
+    assert plug_table(ds)["equivalent_radius"][k] == pytest.approx(r_cells, rel=1e-12)
 
 
 @pytest.mark.parametrize("cells", [64, 128, pytest.param(256, marks=pytest.mark.slow)])
@@ -168,14 +169,18 @@ def test_the_subcell_edge_moves_at_the_law_s_speed():
     differences over ±0.025 s) against dR/dt = R/(3t): −1.5 % at t = 0.125 and +0.6 % at
     t = 0.25 at 128² (the fused cells' rate over 2πR_eq: +6 % and −35 %)."""
     ds = dv.run(_disc_config(128, "1 - (x**2 + y**2)", 11))
-    t, pid = ds.plug_time.values, ds.plug_plug_id.values
+    t, pid = plug_table(ds)["time"], plug_table(ds)["plug_id"]
     for j in (5, 10):
         centre = ds.plug_id.values[j][64, 64]
         k = int(np.flatnonzero((t == ds.time.values[j]) & (pid == centre))[0])
         radius = (2 * 0.02 * t[k]) ** (1 / 3)
         exact = radius / (3 * t[k])
-        speed = ds.plug_subcell_normal_speed.values[k]
-        cells = ds.plug_area_rate.values[k] / (2 * np.pi * ds.plug_equivalent_radius.values[k])
+        speed = plug_table(ds)["subcell_normal_speed"][k]
+        cells = plug_table(ds)["area_rate"][k] / (
+            2 * np.pi * plug_table(ds)["equivalent_radius"][k]
+        )
         assert speed == pytest.approx(exact, rel=0.03)
         assert abs(speed - exact) < abs(cells - exact)
-        assert ds.plug_subcell_perimeter.values[k] == pytest.approx(2 * np.pi * radius, rel=0.02)
+        assert plug_table(ds)["subcell_perimeter"][k] == pytest.approx(
+            2 * np.pi * radius, rel=0.02
+        )

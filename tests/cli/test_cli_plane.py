@@ -13,6 +13,7 @@ import xarray as xr
 from cli_helpers import davinci, write
 
 import davinci_fluids.api  # noqa: F401  (registers the kinds, the plane among them)
+from davinci_fluids.analysis.plug_table import plug_table
 from davinci_fluids.cli import main
 from davinci_fluids.errors import ConfigError
 from davinci_fluids.io.config import (
@@ -91,7 +92,8 @@ def test_example_runs_end_to_end_on_a_small_grid(tmp_path, name):
         for var in STEP_LOG:
             assert ds[var].dims == ("step",), var
         for column in PLUG_COLUMNS:
-            assert ds[f"plug_{column}"].dims == ("plug_record",), column
+            if column not in ("time", "plug_id"):  # the key: the coordinates time and plug
+                assert ds[f"plug_{column}"].dims == ("time", "plug"), column
         for attr in ("events", "closure", "tolerance", "cfl", "config", "status"):
             assert attr in ds.attrs, attr
         assert np.all(np.isfinite(ds.density.values)) and np.all(ds.density.values >= 0)
@@ -99,7 +101,7 @@ def test_example_runs_end_to_end_on_a_small_grid(tmp_path, name):
         assert np.all(ds.plug_id.values >= -1)
         mass = ds.mass.values
         drift = float(np.max(np.abs(mass - mass[0])) / mass[0])
-        sizes = ds.sizes["plug_record"]
+        sizes = len(plug_table(ds)["time"])
     assert drift < 1e-12  # closed and periodic boxes keep their mass
     assert parse_config(tomllib.loads(ds.attrs["config"])) == config
     with (out / "plugs.csv").open() as fh:

@@ -4,6 +4,7 @@ from pathlib import Path
 
 import pytest
 
+from davinci_fluids.analysis.plug_table import plug_table
 from davinci_fluids.api import run
 from davinci_fluids.io.config import load_config
 from davinci_fluids.runs import default_config_text
@@ -24,4 +25,4 @@ def test_example_runs(path, tmp_path):
     ds = run(config, out_dir=tmp_path)
     assert ds.attrs["status"] == "complete"
     assert (tmp_path / "result.nc").exists() and (tmp_path / "summary.json").exists()
-    assert ds.sizes["plug_record"] > 0  # every example forms plugs
+    assert len(plug_table(ds)["time"]) > 0  # every example forms plugs

@@ -23,7 +23,9 @@ def test_channel_from_python_has_the_config_path_provenance():
     ds = dv.Simulation(solver, "1 - x**2", t_end=0.02, dt=1e-3, snapshots=3).run()
     config = parse_config(tomllib.loads(ds.attrs["config"]))
     again = dv.run(config)
-    assert PROVENANCE <= set(ds.attrs) and set(ds.attrs) == set(again.attrs)
+    # dv.run adds the summary; a Simulation's Dataset gets the same one from its config
+    assert PROVENANCE <= set(ds.attrs) and set(ds.attrs) | {"summary"} == set(again.attrs)
+    assert ds.davinci.summary == again.davinci.summary
     np.testing.assert_array_equal(ds.velocity.values, again.velocity.values)
     assert ds.attrs["parameters"] == again.attrs["parameters"]
     assert ds.attrs["solver"] == again.attrs["solver"] and ds.attrs["cells"] == 120
@@ -36,7 +38,8 @@ def test_duct_from_python_has_the_config_path_provenance():
                            tolerance=1e-7)  # fmt: skip
     ds = dv.Simulation(solver, "1 - 4*(x**2 + y**2)", t_end=0.01, dt=5e-3, snapshots=2).run()
     again = dv.run(parse_config(tomllib.loads(ds.attrs["config"])))
-    assert PROVENANCE <= set(ds.attrs) and set(ds.attrs) == set(again.attrs)
+    assert PROVENANCE <= set(ds.attrs) and set(ds.attrs) | {"summary"} == set(again.attrs)
+    assert ds.davinci.summary == again.davinci.summary
     assert ds.attrs["tolerance"] == 1e-7 and ds.attrs["shape"] == "disk"
     np.testing.assert_array_equal(ds.velocity.values, again.velocity.values)
 

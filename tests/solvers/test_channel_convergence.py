@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from davinci_fluids.analysis.plug_table import plug_table
 from davinci_fluids.geometry import Channel
 from davinci_fluids.model import DaVinciMaterial, Forcing
 from davinci_fluids.simulation import Simulation
@@ -11,10 +12,10 @@ from davinci_fluids.solvers import ChannelGridSolver
 pytestmark = pytest.mark.convergence
 
 
-def plug_table(ds, pid):
-    sel = (ds.plug_plug_id.values == pid) & (ds.plug_time.values > 0)
+def plug_series(ds, pid):
+    sel = (plug_table(ds)["plug_id"] == pid) & (plug_table(ds)["time"] > 0)
     return {
-        c: ds[f"plug_{c}"].values[sel]
+        c: plug_table(ds)[c][sel]
         for c in ("time", "left", "right", "width", "velocity", "acceleration", "at_wall")
     }
 
@@ -47,8 +48,8 @@ def test_plug_half_width_converges_at_second_order_in_space():
     for n in sizes:
         solver = ChannelGridSolver(DaVinciMaterial(1.0, 1.0, 0.5), Forcing(0.0), Channel(-1, 1, n))
         ds = Simulation(solver, "1 - 0.5*(x/0.5)**2", t_end=0.05, dt=0.01, snapshots=6).run()
-        sel = (ds.plug_at_wall.values == 0) & (ds.plug_time.values > 0)
-        t, half = ds.plug_time.values[sel], ds.plug_width.values[sel] / 2
+        sel = (plug_table(ds)["at_wall"] == 0) & (plug_table(ds)["time"] > 0)
+        t, half = plug_table(ds)["time"][sel], plug_table(ds)["width"][sel] / 2
         exact = analytic.parabolic_half_width(
             t, friction=0.5, normal_stress=1.0, density=1.0, alpha=0.5, x0=0.5
         )

@@ -5,6 +5,7 @@ import pytest
 
 from davinci_fluids import analytic
 from davinci_fluids.analysis.budgets import BUDGET_VARIABLES
+from davinci_fluids.analysis.plug_table import plug_table
 from davinci_fluids.api import run
 from davinci_fluids.geometry import Channel, Wall
 from davinci_fluids.model import DaVinciMaterial, Forcing
@@ -30,18 +31,20 @@ def config(**sections):
     return base
 
 
-def plug_table(ds, pid):
-    sel = (ds.plug_plug_id.values == pid) & (ds.plug_time.values > 0)
+def plug_series(ds, pid):
+    sel = (plug_table(ds)["plug_id"] == pid) & (plug_table(ds)["time"] > 0)
     return {
-        c: ds[f"plug_{c}"].values[sel]
+        c: plug_table(ds)[c][sel]
         for c in ("time", "left", "right", "width", "velocity", "acceleration", "at_wall")
     }
 
 
 def central_plug(ds):
-    inner = ds.plug_plug_id.values[(ds.plug_at_wall.values == 0) & (ds.plug_time.values > 0)]
+    inner = plug_table(ds)["plug_id"][
+        (plug_table(ds)["at_wall"] == 0) & (plug_table(ds)["time"] > 0)
+    ]
     assert np.unique(inner).size == 1
-    return plug_table(ds, int(inner[0]))
+    return plug_series(ds, int(inner[0]))
 
 
 def test_parabolic_plug_position_velocity_and_acceleration():
@@ -97,7 +100,7 @@ def test_free_end_plug_grows_as_square_root():
             run={"t_end": 0.02},
         )
     )
-    left = plug_table(ds, 0)
+    left = plug_series(ds, 0)
     assert np.all(left["at_wall"] == 1) and np.allclose(left["left"], 0.0)
     w_exact = analytic.free_end_plug_width(
         left["time"], slope=2.0, friction=0.5, normal_stress=1.0, density=1.0
@@ -231,13 +234,13 @@ def test_dissipation_equals_capacity_times_jumps():
 def test_boundary_speed_tracked_and_from_psi_normal():
     """Edge speed vs (PlugVelocity) γσx₀²/(2ρα l²): tracked edges and (PsiNormal) on ψ."""
     ds = run(config(run={"snapshots": 51}))
-    sel = (ds.plug_at_wall.values == 0) & (ds.plug_time.values >= 0.005)
-    sel &= ds.plug_time.values < ds.time.values[-1]  # centred differences only
-    half = ds.plug_width.values[sel] / 2
+    sel = (plug_table(ds)["at_wall"] == 0) & (plug_table(ds)["time"] >= 0.005)
+    sel &= plug_table(ds)["time"] < ds.time.values[-1]  # centred differences only
+    half = plug_table(ds)["width"][sel] / 2
     exact = 0.5 * 1.0 * 0.5**2 / (2 * 1.0 * 0.5 * half**2)
     for side, sign in (("right", 1.0), ("left", -1.0)):
-        tracked = sign * ds[f"plug_boundary_speed_{side}"].values[sel]
-        from_psi = sign * ds[f"plug_psi_speed_{side}"].values[sel]
+        tracked = sign * plug_table(ds)[f"boundary_speed_{side}"][sel]
+        from_psi = sign * plug_table(ds)[f"psi_speed_{side}"][sel]
         assert np.max(np.abs(tracked / exact - 1)) < 0.01
         # ψ on the grid moves in steps of cells; the weak form still agrees to a few per cent
         assert np.max(np.abs(from_psi / exact - 1)) < 0.05

@@ -10,6 +10,7 @@ from duct_helpers import duct_run
 
 import davinci_fluids as dv
 from davinci_fluids.analysis.budgets import energy_residual, momentum_residual
+from davinci_fluids.analysis.plug_table import plug_table
 from davinci_fluids.errors import ConfigError, SimulationError
 from davinci_fluids.geometry.duct import Duct
 from davinci_fluids.solvers.duct import DuctSolver
@@ -24,13 +25,13 @@ def test_elliptic_maximum_grows_as_cube_root_with_self_similar_shape():
     duct = Duct.rectangle((-1, 1), (-1, 1), (64, 64))
     _, ds = duct_run(duct, v0="1 - 0.5*(x**2/0.25 + y**2)", t_end=0.08, dt=1e-3,
                      snapshots=9)  # fmt: skip
-    sel = (np.hypot(ds.plug_centroid_x.values, ds.plug_centroid_y.values) < 1e-9) & (
-        ds.plug_time.values > 0.015
+    sel = (np.hypot(plug_table(ds)["centroid_x"], plug_table(ds)["centroid_y"]) < 1e-9) & (
+        plug_table(ds)["time"] > 0.015
     )
-    t, R = ds.plug_time.values[sel], ds.plug_equivalent_radius.values[sel]
+    t, R = plug_table(ds)["time"][sel], plug_table(ds)["equivalent_radius"][sel]
     slope = np.polyfit(np.log(t), np.log(R), 1)[0]
-    aspect = (ds.plug_bbox_x1.values - ds.plug_bbox_x0.values)[sel] / (
-        ds.plug_bbox_y1.values - ds.plug_bbox_y0.values
+    aspect = (plug_table(ds)["bbox_x1"] - plug_table(ds)["bbox_x0"])[sel] / (
+        plug_table(ds)["bbox_y1"] - plug_table(ds)["bbox_y0"]
     )[sel]
     print(f"elliptic: exponent {slope:.4f}, aspect ratios {np.round(aspect, 3)}")
     assert abs(slope - 1 / 3) < 0.03
@@ -123,22 +124,24 @@ def test_plug_forces_are_boundary_integrals_of_the_step():
     duct = Duct.disk(0.7, (42, 42))
     solver, ds = duct_run(duct, gravity=9.81, friction=0.5, v0="1 - 2*(x**2 + y**2)",
                           t_end=0.02, dt=1e-3, snapshots=[0.019, 0.02])  # fmt: skip
-    t = ds.plug_time.values
+    t = plug_table(ds)["time"]
     checked = 0
     for rec in np.flatnonzero(t == 0.02):
-        pid = ds.plug_plug_id.values[rec]
+        pid = plug_table(ds)["plug_id"][rec]
         cells = ds.plug_id.values[2] == pid
         m = solver.mass[cells]
         change = np.sum(m * (ds.velocity.values[2][cells] - ds.velocity.values[1][cells]))
         expected = change / (m.sum() * 1e-3)
-        assert ds.plug_acceleration.values[rec] == pytest.approx(expected, rel=1e-9, abs=1e-9)
+        assert plug_table(ds)["acceleration"][rec] == pytest.approx(expected, rel=1e-9, abs=1e-9)
         checked += 1
     assert checked >= 2  # the central plug and the wall's ring
-    centre = (t == 0.02) & (np.hypot(ds.plug_centroid_x.values, ds.plug_centroid_y.values) < 1e-9)
-    centre &= ds.plug_touches_wall.values == 0
+    centre = (t == 0.02) & (
+        np.hypot(plug_table(ds)["centroid_x"], plug_table(ds)["centroid_y"]) < 1e-9
+    )
+    centre &= plug_table(ds)["touches_wall"] == 0
     # the central plug is slowed by friction on its rim: force < 0, acceleration < g (PlugAccel)
-    assert ds.plug_friction_force.values[centre][0] < 0
-    assert ds.plug_acceleration.values[centre][0] < 9.81
+    assert plug_table(ds)["friction_force"][centre][0] < 0
+    assert plug_table(ds)["acceleration"][centre][0] < 9.81
 
 
 def test_resumed_duct_run_is_bitwise_equal(tmp_path):
@@ -212,10 +215,10 @@ def test_rectangle_periodic_in_x_is_the_channel():
     one = dv.Simulation(solver, "1 - 4*(x - 0.5)**2", t_end=0.1, dt=0.005, snapshots=3,
                         progress=False).run()  # fmt: skip
     assert np.abs(v[:, 0] - one.velocity.values[-1]).max() < 1e-10
-    last = ds.plug_time.values == 0.1
-    widths_2d = sorted(np.round((ds.plug_bbox_y1.values - ds.plug_bbox_y0.values)[last], 12))
-    last_1d = one.plug_time.values == 0.1
-    cells_1d = sorted(np.round(one.plug_cells.values[last_1d] / ny, 12))
+    last = plug_table(ds)["time"] == 0.1
+    widths_2d = sorted(np.round((plug_table(ds)["bbox_y1"] - plug_table(ds)["bbox_y0"])[last], 12))
+    last_1d = plug_table(one)["time"] == 0.1
+    cells_1d = sorted(np.round(plug_table(one)["cells"][last_1d] / ny, 12))
     assert widths_2d == cells_1d  # the same plugs, as bands across the periodic direction
-    band = ds.plug_bbox_y1.values[last] - ds.plug_bbox_y0.values[last]
-    assert ds.plug_area.values[last] == pytest.approx(band * 0.25, rel=1e-12)
+    band = plug_table(ds)["bbox_y1"][last] - plug_table(ds)["bbox_y0"][last]
+    assert plug_table(ds)["area"][last] == pytest.approx(band * 0.25, rel=1e-12)

@@ -6,6 +6,7 @@ from duct_helpers import duct_run, paraboloid_radius_2d
 
 import davinci_fluids as dv
 from davinci_fluids import analytic
+from davinci_fluids.analysis.plug_table import plug_table
 from davinci_fluids.geometry.duct import Duct
 
 pytestmark = pytest.mark.convergence
@@ -51,14 +52,14 @@ def test_paraboloid_plug_law_2d_and_radial():
         R_exact = analytic.paraboloid_plug_radius(t, **kw)
         errors.append(np.max(np.abs(R / R_exact - 1)))
         centre = (
-            np.isin(ds.plug_time.values, t)
-            & (ds.plug_touches_wall.values == 0)
-            & (np.hypot(ds.plug_centroid_x.values, ds.plug_centroid_y.values) < 1e-9)
+            np.isin(plug_table(ds)["time"], t)
+            & (plug_table(ds)["touches_wall"] == 0)
+            & (np.hypot(plug_table(ds)["centroid_x"], plug_table(ds)["centroid_y"]) < 1e-9)
         )
-        half_x = 0.5 * (ds.plug_bbox_x1.values - ds.plug_bbox_x0.values)[centre]
+        half_x = 0.5 * (plug_table(ds)["bbox_x1"] - plug_table(ds)["bbox_x0"])[centre]
         h = 1.4 / n
         assert np.all(np.abs(half_x - R_exact) <= h)  # along the axes: within one cell
-        V = ds.plug_velocity.values[centre]
+        V = plug_table(ds)["velocity"][centre]
     V_exact = analytic.paraboloid_plug_velocity(t, U=1.0, gravity=9.81, **kw)
     # the radial reduction of the same pipe
     material = dv.DaVinciMaterial(1.0, 1.0, 0.5)
@@ -66,8 +67,8 @@ def test_paraboloid_plug_law_2d_and_radial():
                                 geometry="axisymmetric")  # fmt: skip
     radial = dv.Simulation(pipe, "1 - 0.5*(x/0.5)**2", t_end=0.05, dt=5e-4, snapshots=11,
                            progress=False).run()  # fmt: skip
-    sel = (radial.plug_left.values <= 1e-12) & np.isin(radial.plug_time.values, t)
-    R_radial = radial.plug_right.values[sel]
+    sel = (plug_table(radial)["left"] <= 1e-12) & np.isin(plug_table(radial)["time"], t)
+    R_radial = plug_table(radial)["right"][sel]
     print(f"paraboloid: 2D equivalent-radius errors {np.round(errors, 4)} (n = 42, 84), order "
           f"{np.log2(errors[0] / errors[1]):.2f}; radial {np.max(np.abs(R_radial / R_exact - 1)):.1e}; "
           f"2D plug velocity {np.max(np.abs(V / V_exact - 1)):.1e}")  # fmt: skip

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from davinci_fluids import analytic
+from davinci_fluids.analysis.plug_table import plug_table
 from davinci_fluids.api import build_simulation, run
 from davinci_fluids.errors import ConfigError
 
@@ -39,19 +40,19 @@ def test_parabolic_case_front_tracking_matches_plug_position():
         "output": {"figures": False},
     }
     ds = run(cfg)
-    sel = (ds.plug_at_wall.values == 0) & (ds.plug_time.values > 0)
-    t = ds.plug_time.values[sel]
+    sel = (plug_table(ds)["at_wall"] == 0) & (plug_table(ds)["time"] > 0)
+    t = plug_table(ds)["time"][sel]
     kw = dict(friction=0.5, normal_stress=1.0, density=1.0, alpha=0.5, x0=0.5)
     np.testing.assert_allclose(
-        ds.plug_width.values[sel] / 2, analytic.parabolic_half_width(t, **kw), rtol=5e-3
+        plug_table(ds)["width"][sel] / 2, analytic.parabolic_half_width(t, **kw), rtol=5e-3
     )
     np.testing.assert_allclose(
-        ds.plug_velocity.values[sel],
+        plug_table(ds)["velocity"][sel],
         analytic.parabolic_plug_velocity(t, U=1.0, gravity=9.81, **kw),
         rtol=5e-3,
     )
     np.testing.assert_allclose(
-        ds.plug_acceleration.values[sel],
+        plug_table(ds)["acceleration"][sel],
         analytic.parabolic_plug_acceleration(t, gravity=9.81, **kw),
         rtol=5e-3,
     )

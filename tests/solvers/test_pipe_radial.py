@@ -5,6 +5,7 @@ import pytest
 
 import davinci_fluids as dv
 from davinci_fluids import analytic
+from davinci_fluids.analysis.plug_table import plug_table
 
 pytestmark = pytest.mark.exact
 
@@ -23,8 +24,12 @@ def pipe_run(cells, **extra):
 
 
 def centre_plug(ds):
-    sel = (ds.plug_left.values <= 1e-12) & (ds.plug_time.values > 0)
-    return ds.plug_time.values[sel], ds.plug_right.values[sel], ds.plug_velocity.values[sel]
+    sel = (plug_table(ds)["left"] <= 1e-12) & (plug_table(ds)["time"] > 0)
+    return (
+        plug_table(ds)["time"][sel],
+        plug_table(ds)["right"][sel],
+        plug_table(ds)["velocity"][sel],
+    )
 
 
 def test_paraboloid_plug_radius_and_velocity_with_outer_flow():

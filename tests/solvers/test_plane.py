@@ -8,6 +8,7 @@ import pytest
 from plane_helpers import LOG_P1, plane_solver, run_plane, total_energy
 
 import davinci_fluids as dv
+from davinci_fluids.analysis.plug_table import plug_table
 from davinci_fluids.errors import ConfigError
 from davinci_fluids.model.boundary import Wall
 from davinci_fluids.model.plane import PlaneMaterial, PlaneWalls
@@ -256,11 +257,11 @@ def test_plugs_accelerate_as_their_boundary_forces_say():
     solver = plane_solver((20, 20), friction=0.4, tolerance=1e-7)
     ds = run_plane(solver, BUMP,
                    t_end=0.03, dt=0.005, snapshots=7)  # fmt: skip
-    t = ds.plug_time.values
-    ids = ds.plug_plug_id.values
-    big = ids[np.argmax(ds.plug_area.values)]
+    t = plug_table(ds)["time"]
+    ids = plug_table(ds)["plug_id"]
+    big = ids[np.argmax(plug_table(ds)["area"])]
     sel = ids == big
-    tt, vy, ay = t[sel], ds.plug_velocity_y.values[sel], ds.plug_acceleration_y.values[sel]
+    tt, vy, ay = t[sel], plug_table(ds)["velocity_y"][sel], plug_table(ds)["acceleration_y"][sel]
     assert tt.size >= 5
     measured = np.diff(vy) / np.diff(tt)
     predicted = 0.5 * (ay[1:] + ay[:-1])

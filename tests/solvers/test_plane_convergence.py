@@ -5,6 +5,8 @@ import numpy as np
 import pytest
 from plane_helpers import plane_solver, run_plane
 
+from davinci_fluids.analysis.plug_table import plug_table
+
 pytestmark = [pytest.mark.convergence, pytest.mark.slow]
 
 
@@ -17,10 +19,10 @@ def test_plane_reduction_plug_law(closure):
                           closure=closure, tolerance=1e-9)  # fmt: skip
     t_end = 0.1
     ds = run_plane(solver, ["0", "1 - 0.5*(x/0.5)**2"], t_end=t_end, dt=5e-3, snapshots=3)
-    last = ds.plug_time.values == t_end
-    centre = last & (np.abs(ds.plug_centroid_x.values) < 0.05)
+    last = plug_table(ds)["time"] == t_end
+    centre = last & (np.abs(plug_table(ds)["centroid_x"]) < 0.05)
     assert centre.sum() == 1
-    width = float(ds.plug_area.values[centre][0]) / (3 * 2.0 / cells)
+    width = float(plug_table(ds)["area"][centre][0]) / (3 * 2.0 / cells)
     exact = 2 * (3 * 0.5 * 1.0 * 0.25 * t_end / (2 * 1.0 * 0.5)) ** (1 / 3)
     assert abs(width / exact - 1) < 0.01
 
@@ -66,8 +68,10 @@ def _plateau_plug_accelerations(tolerance):
     solver = plane_solver((20, 20), friction=0.4, tolerance=tolerance)
     dt = 0.005
     ds = run_plane(solver, ["0", phi], t_end=3 * dt, dt=dt, snapshots=4)
-    t, ids = ds.plug_time.values, ds.plug_plug_id.values
-    centre = np.hypot(ds.plug_centroid_x.values - 0.5, ds.plug_centroid_y.values - 0.5) < 0.05
+    t, ids = plug_table(ds)["time"], plug_table(ds)["plug_id"]
+    centre = (
+        np.hypot(plug_table(ds)["centroid_x"] - 0.5, plug_table(ds)["centroid_y"] - 0.5) < 0.05
+    )
     rows = np.flatnonzero(centre)
     assert np.unique(ids[rows]).size == 1 and rows.size == 3  # one plug, at every step
     cells = [ds.plug_id.values[int(np.argmin(np.abs(ds.time.values - t[k])))] == ids[k]
@@ -75,10 +79,10 @@ def _plateau_plug_accelerations(tolerance):
     measured, predicted = [], []
     for a, b, ca, cb in zip(rows[:-1], rows[1:], cells[:-1], cells[1:], strict=True):
         assert np.array_equal(ca, cb) and ca.sum() >= 4  # the same cells: fixed membership
-        assert abs(ds.plug_acceleration_x.values[b]) < 1e-9
-        v = ds.plug_velocity_y.values
+        assert abs(plug_table(ds)["acceleration_x"][b]) < 1e-9
+        v = plug_table(ds)["velocity_y"]
         measured.append((v[b] - v[a]) / (t[b] - t[a]))
-        predicted.append(ds.plug_acceleration_y.values[b])
+        predicted.append(plug_table(ds)["acceleration_y"][b])
     return np.array(measured), np.array(predicted)
 
 

@@ -15,6 +15,7 @@ import xarray as xr
 from cli_helpers import SMALL, UNIT_CHANNEL, davinci, write
 
 from davinci_fluids import cli
+from davinci_fluids.analysis.plug_table import plug_table
 from davinci_fluids.errors import ConfigError
 from davinci_fluids.studies import SweepSpec, parse_vary, sweep
 
@@ -64,9 +65,14 @@ def test_a_local_sweep_equals_its_members_run_one_by_one(local_sweep):
             point = ds.sel(friction=values["material.friction"],
                            initial_velocity=values["initial.velocity"])  # fmt: skip
             np.testing.assert_array_equal(point.velocity.values, one.velocity.values)
-            n = one.sizes["plug_record"]  # the stacked plug table: this member's rows, then NaN
-            np.testing.assert_array_equal(point.plug_velocity.values[:n], one.plug_velocity.values)
-            assert np.isnan(point.plug_velocity.values[n:]).all()
+            # the stacked plug table on the union of the members' plug ids: this member's
+            # plugs as in its own file, NaN for the ids only others have
+            mine = point.plug_velocity.sel(plug=one.plug.values)
+            np.testing.assert_array_equal(mine.values, one.plug_velocity.values)
+            others = point.plug_velocity.drop_sel(plug=one.plug.values)
+            assert np.isnan(others.values).all()
+            for column, values in plug_table(one).items():
+                np.testing.assert_array_equal(plug_table(point)[column], values)
             assert point.member_config.item() == one.attrs["config"]
     rows = (tmp / "s" / "fits.csv").read_text().splitlines()
     assert rows[0].startswith("name,material.friction,initial.velocity,plug_id")
@@ -203,14 +209,15 @@ def test_members_on_different_grids_stack_on_the_union_with_list_values_as_label
         x = (np.arange(n) + 0.5) / n
         ds = xr.Dataset({"velocity": (("time", "x"), np.ones((2, n)) * n),
                          "mask": ("x", np.ones(n, np.int8)),
-                         "plug_velocity": ("plug_record", np.arange(n // 8, dtype=float))},
+                         "plug_velocity": ("record", np.arange(n // 8, dtype=float))},
                         coords={"time": [0.0, 1.0], "x": x}, attrs={"config": name})  # fmt: skip
         return Member(name, {"geometry.cells": [n, n]}, status="complete", data=ds)
 
     spec = SweepSpec("", {"geometry.cells": [[16, 16], [24, 24]]})
     stacked = stack_members(spec, [member("m0000", 16), member("m0001", 24)], tmp_path)
     assert list(stacked.cells.values) == ["[16, 16]", "[24, 24]"]
-    assert stacked.sizes["x"] == 40 and stacked.sizes["plug_record"] == 3  # union, padded
+    # a dimension without a coordinate (an older file's flattened plug table) is padded
+    assert stacked.sizes["x"] == 40 and stacked.sizes["record"] == 3  # union, padded
     coarse = stacked.velocity.sel(cells="[16, 16]").isel(time=0)
     assert int(coarse.notnull().sum()) == 16 and float(coarse.max()) == 16.0
     assert np.isnan(stacked.plug_velocity.sel(cells="[16, 16]").values[2])

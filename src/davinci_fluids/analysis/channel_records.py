@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 
 from davinci_fluids._lazy import lazy_module
+from davinci_fluids.analysis.plug_table import plug_table_variables
 from davinci_fluids.analysis.plugs import (
     PlugRun,
     PlugTracker,
@@ -196,25 +197,9 @@ def add_psi_speeds(
     _boundary_speeds(times, per_time, runs_at, psi, dx, n, periodic=False, tracked=False)
 
 
-def records_to_variables(
-    rows: list[dict[str, float]],
-    columns: dict[str, tuple[str, str]] = PLUG_COLUMNS,
-    integer_columns: tuple[str, ...] = ("plug_id", "cells", "at_wall"),
-) -> dict[str, xr.DataArray]:
-    """The plug table as Dataset variables ``plug_<column>`` on dimension ``plug_record``."""
-    out = {}
-    for col, (units, long_name) in columns.items():
-        values = np.array([r.get(col, np.nan) for r in rows], dtype=float)
-        if col in integer_columns:
-            values = values.astype(np.int64)
-        out[f"plug_{col}"] = xr.DataArray(
-            values, dims=("plug_record",), attrs={"units": units, "long_name": long_name}
-        )
-    return out
-
-
 def channel_plug_variables(
     *,
+    times: np.ndarray,
     x: np.ndarray,
     dx: float,
     velocity: np.ndarray,
@@ -224,8 +209,10 @@ def channel_plug_variables(
     friction_stress: np.ndarray | None = None,
     radial: bool = False,
 ) -> dict[str, Any]:
-    """The Dataset variables of 1D plug diagnostics: ``psi``, ``plug_id``, the plug table and
-    (with ``friction_stress``) the stress on faces with its ``x_face`` coordinate.
+    """The Dataset variables of 1D plug diagnostics: ``psi``, ``plug_id``, the plug table
+    keyed by (time, plug) (:mod:`davinci_fluids.analysis.plug_table`) and (with
+    ``friction_stress``) the stress on faces with its ``x_face`` coordinate; ``times`` are the
+    saved times the rows belong to.
 
     ``radial``: a round pipe's radial reduction, whose integrals are per unit length of pipe
     (plug masses and face forces get those units).
@@ -256,7 +243,7 @@ def channel_plug_variables(
             friction_stress,
             {"units": units, "long_name": long_name},
         )
-    table = records_to_variables(rows)
+    table = plug_table_variables(rows, times, PLUG_COLUMNS)
     if radial:
         # per unit length of pipe (integrals over the cross-section), not per unit area
         table["plug_mass"].attrs["units"] = "kg m-1"

@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from davinci_fluids._lazy import lazy_module
-from davinci_fluids.analysis.channel_records import records_to_variables
+from davinci_fluids.analysis.plug_table import plug_rows, plug_table_variables
 from davinci_fluids.analysis.plugs2d import (
     PlugTracker2D,
     add_area_rates_2d,
@@ -48,7 +48,6 @@ PLUG_COLUMNS_2D = {
     "subcell_area_rate": ("m2 s-1", "dA/dt from the sub-cell areas"),
     "subcell_normal_speed": ("m s-1", "mean normal speed of the sub-cell edge"),
 }
-_INTEGER_COLUMNS = ("plug_id", "cells", "touches_wall")
 
 
 def section_plug_records(
@@ -106,6 +105,7 @@ def section_plug_records(
 
 def section_plug_variables(
     *,
+    times: np.ndarray,
     id_maps: np.ndarray,
     psi: np.ndarray,
     rows: list[dict[str, float]],
@@ -123,12 +123,11 @@ def section_plug_variables(
                                     "net friction force per volume, last step (div of the "
                                     "Coulomb stress; wall friction in wall cells)"}),
     }  # fmt: skip
-    out.update(records_to_variables(rows, PLUG_COLUMNS_2D, _INTEGER_COLUMNS))
+    out.update(plug_table_variables(rows, times, PLUG_COLUMNS_2D))
     return out
 
 
 def plug_records(ds: xr.Dataset) -> list[dict[str, Any]]:
-    """The plug table of a duct Dataset as a list of dicts."""
-    n = ds.sizes.get("plug_record", 0)
-    columns = [c for c in PLUG_COLUMNS_2D if f"plug_{c}" in ds]  # older files lack some
-    return [{c: ds[f"plug_{c}"].values[i].item() for c in columns} for i in range(n)]
+    """The plug table of a duct Dataset as a list of dicts (either layout:
+    :func:`davinci_fluids.analysis.plug_table.plug_table`); older files lack some columns."""
+    return plug_rows(ds, list(PLUG_COLUMNS_2D))

@@ -149,16 +149,11 @@ def growth_ends(channel, material, t_end: float) -> tuple[End, End]:
 def summarize_channel(ds, config: Config) -> dict[str, Any]:
     """summary.json of a channel or pipe run: growth fits with the analytic laws."""
     from davinci_fluids.analysis.growth import fit_growth
+    from davinci_fluids.analysis.plug_table import plug_rows
 
     built = kind_of(config).build(config)
     material, channel = built.model["material"], built.domain
-    rows = [
-        {
-            c: ds[f"plug_{c}"].values[i].item()
-            for c in ("time", "plug_id", "left", "right", "width", "cells", "at_wall")
-        }
-        for i in range(ds.sizes.get("plug_record", 0))
-    ]
+    rows = plug_rows(ds, ("time", "plug_id", "left", "right", "width", "cells", "at_wall"))
     events = _summary_events(ds)
     pipe = config.geometry.kind == "pipe"
     names = ("r", "x") if pipe else ("x",)

@@ -23,6 +23,7 @@ import numpy as np
 
 from davinci_fluids._lazy import lazy_module
 from davinci_fluids.analysis.channel_records import PLUG_COLUMNS
+from davinci_fluids.analysis.plug_table import has_plug_table, plug_table
 from davinci_fluids.analysis.plugs_plane import plane_table_columns as PLUG_COLUMNS_PLANE
 from davinci_fluids.analysis.section_records import PLUG_COLUMNS_2D
 
@@ -127,12 +128,12 @@ def plug_table_csv(ds: xr.Dataset) -> str:
         columns: tuple[str, ...] = PLUG_COLUMNS_PLANE
     else:
         columns = PLUG_COLUMNS_2D if "plug_area" in ds else PLUG_COLUMNS
-    names = [c for c in columns if f"plug_{c}" in ds]  # a model without plugs has none
+    table = plug_table(ds)
+    names = [c for c in columns if c in table] if has_plug_table(ds) else []  # none: no plugs
     buf = io.StringIO()
     writer = csv.writer(buf, lineterminator="\n")
     writer.writerow(names)
-    columns = [ds[f"plug_{c}"].values for c in names]
-    for row in zip(*columns, strict=True):
+    for row in zip(*(table[c] for c in names), strict=True):
         writer.writerow([_fmt(v) for v in row])
     return buf.getvalue()
 
@@ -157,8 +158,13 @@ def with_summary(ds: xr.Dataset, summary: dict[str, Any]) -> xr.Dataset:
     """``ds`` with its run summary (the growth fits, certificates and events of summary.json)
     stored as the ``summary`` attribute, in place: so the Dataset that :func:`davinci_fluids.run`
     returns, and result.nc, carry the summary themselves (``ds.davinci.summary``)."""
-    ds.attrs[SUMMARY_ATTRIBUTE] = json.dumps(_finite(summary), allow_nan=False)
+    ds.attrs[SUMMARY_ATTRIBUTE] = summary_json(summary)
     return ds
+
+
+def summary_json(summary: dict[str, Any]) -> str:
+    """A run summary as compact JSON, every non-finite number as null (summary.json's form)."""
+    return json.dumps(_finite(summary), allow_nan=False)
 
 
 def _fmt(v: Any) -> str:

@@ -134,13 +134,15 @@ def _number(value: Any) -> float | None:
 def _plug_summaries(ds: Any) -> list[dict[str, Any]]:
     """One short entry per plug id: when it was seen, its largest area, whether it touched a
     wall."""
-    if "plug_plug_id" not in ds or ds.sizes.get("plug_record", 0) == 0:
+    from davinci_fluids.analysis.plug_table import plug_table
+
+    table = plug_table(ds)
+    ids, times = table["plug_id"], table["time"]
+    if ids.size == 0:
         return []
-    ids = ds.plug_plug_id.values.astype(int)
-    times = ds.plug_time.values
-    area = ds.plug_area.values if "plug_area" in ds else np.full(ids.shape, np.nan)
-    cells = ds.plug_cells.values if "plug_cells" in ds else np.zeros(ids.shape)
-    wall = ds.plug_touches_wall.values if "plug_touches_wall" in ds else np.zeros(ids.shape)
+    area = table.get("area", np.full(ids.shape, np.nan))
+    cells = table.get("cells", np.zeros(ids.shape))
+    wall = table.get("touches_wall", np.zeros(ids.shape))
     out = []
     for pid in np.unique(ids):
         sel = ids == pid

@@ -25,6 +25,7 @@ from typing import Any
 import xarray as xr
 from matplotlib.figure import Figure
 
+from davinci_fluids.analysis.plug_table import has_plug_table, plug_table
 from davinci_fluids.plotting.maps import plot_flow_rate, plot_plug_growth_2d, plot_velocity_maps
 from davinci_fluids.plotting.plane import (
     is_plane,
@@ -79,7 +80,7 @@ def figure_files(ds: xr.Dataset, fits: list[dict]) -> dict[str, Callable[[Path],
     files = {velocity: lambda p: plot_velocity(ds, p)}
     if fits:  # no empty figure: nothing grew from an extremum (skipped_figures says so)
         files["plug_growth.png"] = lambda p: plot_plug_growth(ds, fits, p)
-    if spatial_dims(ds) == 1 and ds.sizes.get("plug_record", 0):
+    if spatial_dims(ds) == 1 and len(plug_table(ds)["time"]):
         files["plug_diagram.png"] = lambda p: plot_plug_diagram(ds, p)
     if spatial_dims(ds) == 2:
         files["flow_rate.png"] = lambda p: plot_flow_rate(ds, p)
@@ -97,7 +98,7 @@ def skipped_figures(ds: xr.Dataset, fits: list[dict]) -> dict[str, str]:
 def _velocity_figure(ds: xr.Dataset) -> str | None:
     """The velocity figure of a channel, pipe or duct run (None where the Dataset has no flow
     with plugs to draw: these figures show a flow and its plugs)."""
-    if "velocity" not in ds or "plug_time" not in ds:
+    if "velocity" not in ds or not has_plug_table(ds):
         return None
     return {1: "profiles.png", 2: "velocity_maps.png"}.get(spatial_dims(ds))
 

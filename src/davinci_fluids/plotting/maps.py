@@ -13,6 +13,7 @@ import xarray as xr
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
+from davinci_fluids.analysis.plug_table import plug_table
 from davinci_fluids.plotting.profiles import (
     _figure,
     _finish,
@@ -52,7 +53,8 @@ def plot_velocity_maps(
         axes = [given]
         fig = given[0].get_figure()
     mask = ds.mask.values.astype(bool)
-    ptime = ds.plug_time.values
+    table = plug_table(ds)
+    ptime = table["time"]
     shown = ds.velocity.values[pick][:, mask]
     vmin, vmax = float(np.nanmin(shown)), float(np.nanmax(shown))
     if vmin == vmax:  # a uniform field (a section at rest): any scale around it
@@ -70,7 +72,7 @@ def plot_velocity_maps(
                         hatches=["////"])  # fmt: skip
         ids = ds.plug_id.values[j]
         at_this = np.isclose(ptime, times[j])
-        wall_ids = set(ds.plug_plug_id.values[at_this & (ds.plug_touches_wall.values == 1)])
+        wall_ids = set(table["plug_id"][at_this & (table["touches_wall"] == 1)])
         for pid in np.unique(ids[ids >= 0]):
             region = (ids == pid).astype(float)
             ax.contour(
@@ -113,11 +115,11 @@ def plot_plug_growth_2d(
     exists, the analytic law; every other plug (wall fragments, short-lived plugs) in grey.
     """
     fig, ax = _figure(ax, (6.5, 4.5))
-    t_all = ds.plug_time.values
-    pid_all = ds.plug_plug_id.values
+    table = plug_table(ds)
+    t_all, pid_all = table["time"], table["plug_id"]
     # the radius the fits use: the sub-cell edge where the table has it
-    subcell = "plug_subcell_equivalent_radius" in ds
-    r_all = (ds.plug_subcell_equivalent_radius if subcell else ds.plug_equivalent_radius).values
+    subcell = "subcell_equivalent_radius" in table
+    r_all = table["subcell_equivalent_radius" if subcell else "equivalent_radius"]
     fitted = {int(f["plug_id"]): f for f in fits}
     others = (t_all > 0) & ~np.isin(pid_all, list(fitted))
     if others.any():

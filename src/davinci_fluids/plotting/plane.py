@@ -22,6 +22,7 @@ import xarray as xr
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
+from davinci_fluids.analysis.plug_table import plug_table
 from davinci_fluids.plotting.profiles import _figure, _finish
 
 #: arrows per axis of the velocity quiver (the cells are subsampled to about this many)
@@ -73,10 +74,11 @@ def _limits(values: np.ndarray, *, from_zero: bool = False) -> tuple[float, floa
 
 def _wall_plugs(ds: xr.Dataset, time: float) -> set[int]:
     """Ids of the plugs that touch a wall at ``time``."""
-    if "plug_time" not in ds or "plug_touches_wall" not in ds:
+    table = plug_table(ds)
+    if "touches_wall" not in table:
         return set()
-    at = np.isclose(ds.plug_time.values, time)
-    return {int(p) for p in ds.plug_plug_id.values[at & (ds.plug_touches_wall.values == 1)]}
+    at = np.isclose(table["time"], time)
+    return {int(p) for p in table["plug_id"][at & (table["touches_wall"] == 1)]}
 
 
 def _whole_box(ds: xr.Dataset, j: int) -> str:

@@ -18,6 +18,8 @@ import xarray as xr
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
+from davinci_fluids.analysis.plug_table import plug_table
+
 
 def _figure(ax: Axes | None, figsize: tuple[float, float]) -> tuple[Figure, Axes]:
     """The caller's axes and their figure, or a new pyplot-free figure with one axes."""
@@ -74,17 +76,18 @@ def plot_profiles(
     span = float(times[pick].max()) or 1.0
     colors = matplotlib.colormaps["viridis"](times[pick] / span)  # the time colour bar's
     x = ds.x.values
-    ptime = ds.plug_time.values
+    table = plug_table(ds)
+    ptime = table["time"]
     for color, j in zip(colors, pick, strict=True):
         v = ds.velocity.values[j]
         ax.plot(x, v, color=color, lw=1.4)
         sel = np.flatnonzero(np.isclose(ptime, times[j]))
         for k in sel:
-            left, right = ds.plug_left.values[k], ds.plug_right.values[k]
+            left, right = table["left"][k], table["right"][k]
             spans = [(left, right)] if left <= right else [(left, x[-1]), (x[0], right)]
             for lo, hi in spans:
                 ax.axvspan(lo, hi, color=color, alpha=0.12, lw=0)
-                ax.hlines(ds.plug_velocity.values[k], lo, hi, color=color, lw=3.0, alpha=0.9)
+                ax.hlines(table["velocity"][k], lo, hi, color=color, lw=3.0, alpha=0.9)
     pipe = str(ds.attrs.get("geometry", "")).startswith("pipe")
     ax.set_xlabel("r (distance from the pipe axis) [m]" if pipe else "x [m]")
     ax.set_ylabel("velocity v [m/s]")
@@ -147,12 +150,13 @@ def plot_growth(
     ``summary``: the ``plugs`` list of summary.json.  Returns the figure.
     """
     fig, ax = _figure(ax, (6.5, 4.5))
-    pid, times = ds.plug_plug_id.values, ds.plug_time.values
+    table = plug_table(ds)
+    pid, times = table["plug_id"], table["time"]
 
     def sizes(entry: dict) -> tuple[np.ndarray, np.ndarray]:
         sel = (pid == entry["plug_id"]) & (times > 0)
         half = 2.0 if entry["size"] == "half_width" else 1.0
-        return times[sel], ds.plug_width.values[sel] / half
+        return times[sel], table["width"][sel] / half
 
     draw_fit_families(ax, summary, sizes, size_in_label=True, marker_alpha=0.8)
     drawn = bool(summary)
@@ -174,8 +178,8 @@ def plot_plug_diagram(
     snapshot, one colour per plug id, so nucleation, growth, merging and jamming read at a
     glance (time upwards)."""
     fig, ax = _figure(ax, (7.0, 4.5))
-    t = ds.plug_time.values
-    ids = ds.plug_plug_id.values
+    table = plug_table(ds)
+    t, ids = table["time"], table["plug_id"]
     times = np.unique(t)
     # each snapshot's band reaches halfway to its neighbours
     edges = np.concatenate([[times[0]], (times[1:] + times[:-1]) / 2, [times[-1]]])
@@ -184,7 +188,7 @@ def plot_plug_diagram(
     for k in range(t.size):
         j = int(np.searchsorted(times, t[k]))
         lo_t, hi_t = edges[j], edges[j + 1]
-        left, right = ds.plug_left.values[k], ds.plug_right.values[k]
+        left, right = table["left"][k], table["right"][k]
         spans = [(left, right)] if left <= right else [(left, x[-1]), (x[0], right)]
         for lo, hi in spans:
             ax.fill_between([lo, hi], lo_t, hi_t, color=colors[int(ids[k]) % 10], lw=0)

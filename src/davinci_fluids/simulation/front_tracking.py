@@ -123,7 +123,7 @@ class FrontTrackingSimulation:
         }
         data.update(
             channel_plug_variables(
-                x=ch.centers, dx=ch.dx, velocity=velocity,
+                times=times, x=ch.centers, dx=ch.dx, velocity=velocity,
                 plug_map=np.asarray(sol.plug_id, dtype=np.int32), rows=rows, periodic=ch.periodic,
             )
         )  # fmt: skip

@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from davinci_fluids.analysis.channel_records import records_to_variables
+from davinci_fluids.analysis.plug_table import plug_table_variables
 from davinci_fluids.analysis.plugs_plane import (
     PlaneTracking,
     link_components,
@@ -157,9 +157,7 @@ class PlaneTracker(Tracker):
         id_maps, rows, events = self._plugs(solver, snaps, times, rho, vx, vy)
         out.variables["plug_id"] = (dims, id_maps, {"units": "1", "long_name":
                                     "plug id (-1 outside plugs)"})  # fmt: skip
-        out.variables.update(
-            records_to_variables(rows, PLANE_PLUG_COLUMNS, ("plug_id", "cells", "touches_wall"))
-        )
+        out.variables.update(plug_table_variables(rows, times, PLANE_PLUG_COLUMNS))
         out.attrs["events"] = events_attribute(events)
         out.attrs["plug_rule"] = ("cells joined by rigid links: both cells' D_xx, D_yy and the node "
                                   "shear of their face (paper: and the vorticity) below the "

@@ -61,7 +61,7 @@ class ChannelPlugs(Tracker):
         with np.errstate(invalid="ignore"):
             stress = flux / step_dt[:, None]
         variables = channel_plug_variables(
-            x=x, dx=dx, velocity=velocity, plug_map=plug_map, rows=rows, periodic=periodic,
+            times=times, x=x, dx=dx, velocity=velocity, plug_map=plug_map, rows=rows, periodic=periodic,
             friction_stress=stress, radial=radial,
         )  # fmt: skip
         coords = {"x_face": variables.pop("x_face")}
@@ -99,9 +99,8 @@ class SectionPlugs(Tracker):
         )  # fmt: skip
         with np.errstate(invalid="ignore", divide="ignore"):
             force_density = flux / (step_dt[:, None, None] * dx * dy)
-        variables = section_plug_variables(
-            id_maps=id_maps, psi=psi, rows=rows, mask=mask, force_density=force_density
-        )
+        variables = section_plug_variables(times=times, id_maps=id_maps, psi=psi, rows=rows,
+                                           mask=mask, force_density=force_density)  # fmt: skip
         return Contribution(variables, attrs={"events": events_attribute(events)})
 
 

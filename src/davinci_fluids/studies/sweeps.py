@@ -58,8 +58,9 @@ SWEEP_FILE = "sweep.json"
 BASE_FILE = "base.toml"
 MEMBERS_DIR = "members"
 MODES = ("product", "zip")
-#: modules a local cluster's workers have imported before they start (forkserver preload)
-WORKER_PRELOAD = ("davinci_fluids.api", "davinci_fluids.runs", "davinci_fluids.studies.sweeps")
+#: modules a local cluster's workers have imported before they start (forkserver preload:
+#: worker_preload also loads the lazily imported modules and the channel's kernel)
+WORKER_PRELOAD = ("davinci_fluids.studies.worker_preload", "davinci_fluids.studies.sweeps")
 #: the environment variable that names a scheduler when none is given
 SCHEDULER_ENV = "DAVINCI_SCHEDULER"
 #: the stacked product's formats (``sweep(format=...)``, ``davinci sweep --format``)
@@ -569,8 +570,9 @@ MEMBER_VARS = {
 
 def stack_members(spec: SweepSpec, members: Sequence[Member], out: Path, *, lazy: bool = False):
     """Every finished member's result.nc along one dimension per varied key (``member`` in zip
-    mode).  Dimensions of the members' own that have no coordinate (``plug_record``) are
-    padded to the longest member; values a member lacks are NaN.  Each member's config text,
+    mode).  The plug tables align on their plug ids (the ``plug`` coordinate); a dimension
+    without a coordinate (an older file's ``plug_record``) is padded to the longest member;
+    values a member lacks are NaN.  Each member's config text,
     summary and status are the variables ``member_config``, ``member_summary`` and
     ``member_status``.  ``lazy``: the members' files are opened with dask (chunk by chunk, as
     the Zarr store is written), not read into memory."""
