@@ -81,18 +81,16 @@ SCIPY_ANALYSIS = ("scipy.ndimage", "scipy.sparse", "scipy.optimize")
     ],
 )
 def test_davinci_validate_loads_no_analysis_or_output_stack(tmp_path, kind, heavy):
-    """`davinci validate` builds every object of the run but executes none of xarray, pandas
+    """`davinci validate` builds every object of the run but imports none of xarray, pandas
     or matplotlib, nor (but for the plane) SciPy's ndimage, sparse or optimize
-    (davinci_fluids._lazy): a module that is still a LazyLoader placeholder, or absent, was
-    never run."""
+    (davinci_fluids._lazy: a lazy module is in sys.modules only once it is imported)."""
     from davinci_fluids.cli import main
 
     assert main(["init", kind, "--out", str(tmp_path / "c.toml")]) == 0
     code = (
         "import sys; from davinci_fluids.cli import main;"
         f"rc = main(['validate', {str(tmp_path / 'c.toml')!r}]);"
-        f"print(rc, [m for m in {heavy!r} if m in sys.modules"
-        " and type(sys.modules[m]).__name__ != '_LazyModule'])"
+        f"print(rc, [m for m in {heavy!r} if m in sys.modules])"
     )
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert res.stdout.split("\n")[-2] == "0 []", res.stdout + res.stderr
@@ -101,13 +99,33 @@ def test_davinci_validate_loads_no_analysis_or_output_stack(tmp_path, kind, heav
 def test_a_lazy_module_runs_on_first_use_and_a_missing_one_fails_at_once():
     code = (
         "import sys; from davinci_fluids._lazy import lazy_module;"
-        "m = lazy_module('fractions'); before = type(m).__name__;"
+        "m = lazy_module('fractions'); before = 'fractions' in sys.modules;"
         "value = m.Fraction(1, 3) + m.Fraction(1, 6);"
-        "print(before, type(sys.modules['fractions']).__name__, value)"
+        "print(before, 'fractions' in sys.modules, value, lazy_module('fractions') is sys.modules['fractions'])"
     )
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert res.stdout.split() == ["_LazyModule", "module", "1/2"]
+    assert res.stdout.split() == ["False", "True", "1/2", "True"]
     from davinci_fluids._lazy import lazy_module
 
     with pytest.raises(ModuleNotFoundError):
         lazy_module("davinci_fluids_no_such_module")
+
+
+def test_a_lazy_module_first_used_by_many_threads_at_once_is_imported_once(tmp_path):
+    """Python 3.11's LazyLoader hands a second thread an empty module while the first runs
+    its code (davinci_fluids._lazy); this one makes every thread wait for the one import."""
+    (tmp_path / "slow_module.py").write_text(
+        "import time\nCOUNT = globals().get('COUNT', 0) + 1\ntime.sleep(0.3)\nVALUE = 42\n"
+    )
+    code = (
+        "import sys, threading; sys.path.insert(0, sys.argv[1]);"
+        "from davinci_fluids._lazy import lazy_module;"
+        "m = lazy_module('slow_module'); out = [];"
+        "ts = [threading.Thread(target=lambda: out.append(m.VALUE)) for _ in range(8)];"
+        "[t.start() for t in ts]; [t.join() for t in ts];"
+        "print(out, sys.modules['slow_module'].COUNT)"
+    )
+    res = subprocess.run([sys.executable, "-c", code, str(tmp_path)], capture_output=True,
+                         text=True, check=True)  # fmt: skip
+    assert res.stdout.split("]")[0] + "]" == str([42] * 8), res.stdout + res.stderr
+    assert res.stdout.split()[-1] == "1"  # executed once

@@ -99,3 +99,27 @@ def test_short_log_axes_label_more_than_the_powers_of_ten(span, labelled):
     assert bool(minor) is labelled, minor
     if labelled:
         assert {"0.02", "0.05"} <= set(minor)
+
+
+def test_a_plug_that_fills_a_periodic_channel_is_drawn_across_it():
+    """A periodic channel that has become one plug (its edges coincide, its width is the
+    domain's): the x–t diagram's band and the profile figure's plug line span the whole
+    domain, face to face (before, a zero-width span drew nothing), and a plug across the seam
+    is drawn as two pieces that reach the domain's ends."""
+    import davinci_fluids as dv
+    from davinci_fluids.plotting import plot_velocity
+    from davinci_fluids.plotting.profiles import plug_spans
+
+    x = np.linspace(-0.99, 0.99, 100)  # cells of 0.02 on [-1, 1]
+    assert plug_spans(-1.0, -1.0, 2.0, x) == [(-1.0, 1.0)]
+    assert plug_spans(0.9, -0.9, 0.2, x) == [(0.9, 1.0), (-1.0, -0.9)]
+    ds = dv.run({"geometry": {"cells": 100}, "walls": {"type": "periodic"},
+                 "initial": {"velocity": "0.05*cos(pi*x)"}, "material": {"friction": 2.0},
+                 "run": {"t_end": 0.1, "dt": 1e-3, "snapshots": 5}})  # fmt: skip
+    table = plug_table(ds)
+    last = table["time"] == ds.time.values[-1]
+    assert table["width"][last].tolist() == [2.0]  # one plug over the whole channel
+    band = plot_plug_diagram(ds).axes[0].collections[-1].get_paths()[0].vertices[:, 0]
+    assert (band.min(), band.max()) == pytest.approx((-1.0, 1.0))
+    line = plot_velocity(ds).axes[0].collections[-1].get_segments()[0][:, 0]
+    assert (line.min(), line.max()) == pytest.approx((-1.0, 1.0))

@@ -268,11 +268,64 @@ def _validate(args) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``davinci`` command: one error boundary for every command."""
-    args = _parser().parse_args(argv)
-    # SIGTERM outside the time loop (which stops cleanly on it) is a Ctrl-C: one line, 130
+    # SIGTERM outside the time loop (which stops cleanly on it) is a Ctrl-C: one line, 130;
+    # installed before the arguments are parsed, so that it holds from the first instant
     previous = _terminate_as_interrupt()
     previous_hook = sys.unraisablehook
     sys.unraisablehook = _quiet_lost_interrupts(previous_hook)
+    try:
+        code = _command(argv)
+    finally:
+        sys.unraisablehook = previous_hook
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+    if code == 130:
+        _forget_caught_interrupts()
+    return code
+
+
+def _forget_caught_interrupts() -> None:
+    """Keep the exit code 130 of an interrupt that the command line has reported.
+
+    CPython 3.11 marks a KeyboardInterrupt that escapes code run by ``exec`` of a string as
+    unhandled (its flag ``_Py_UnhandledKeyboardInterrupt``, set in ``run_eval_code_obj``)
+    even when a caller catches it, and a process started as ``python -m davinci_fluids``
+    then ends itself by SIGINT (exit status −2) instead of returning 130. ``dataclasses`` and
+    pydantic make their classes' methods with such code while the package loads, so a Ctrl-C
+    in the first second of a run met it: 5 runs of 30 interrupted 0.2–0.8 s after their
+    start. The interrupt has been reported, so the flag is cleared; on a Python without that
+    symbol nothing is done.
+    """
+    try:
+        import ctypes
+
+        ctypes.c_int.in_dll(ctypes.pythonapi, "_Py_UnhandledKeyboardInterrupt").value = 0
+    except (AttributeError, OSError, ValueError):  # another Python: no such flag to clear
+        pass
+
+
+def _interrupted(exc: BaseException) -> bool:
+    """Whether an exception is a Ctrl-C in disguise: Python's class machinery wraps an
+    interrupt that lands in a ``__set_name__`` hook (pydantic's, while its models are made)
+    in a RuntimeError."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, KeyboardInterrupt):
+            return True
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return False
+
+
+def _command(argv: list[str] | None) -> int:
+    """Parse the arguments and run the command, every failure as one line and its exit code."""
+    try:
+        # argparse builds its parsers in milliseconds, but far more slowly on a loaded
+        # machine: an interrupt then is the user's as much as one a second later (seen in CI)
+        args = _parser().parse_args(argv)
+    except KeyboardInterrupt:
+        print("davinci: interrupted", file=sys.stderr)
+        return 130
     try:
         import numpy as np
 
@@ -310,15 +363,14 @@ def main(argv: list[str] | None = None) -> int:
         print(f"davinci: error: {one_line(f'{where}{exc.strerror or exc}')}", file=sys.stderr)
         return 1
     except Exception as exc:  # noqa: BLE001 - the promise is one line, never a traceback
+        if _interrupted(exc):
+            print("davinci: interrupted", file=sys.stderr)
+            return 130
         if args.debug:
             raise
         print(f"davinci: error: internal error ({type(exc).__name__}: {one_line(exc)}); rerun "
               "with --debug for the traceback", file=sys.stderr)  # fmt: skip
         return 1
-    finally:
-        sys.unraisablehook = previous_hook
-        if previous is not None:
-            signal.signal(signal.SIGTERM, previous)
 
 
 def _quiet_lost_interrupts(previous_hook):

@@ -328,3 +328,58 @@ def test_an_interrupt_lost_in_an_unraisable_callback_prints_no_traceback():
                           timeout=60)  # fmt: skip
     assert proc.returncode == 0 and proc.stdout.strip() == "True", proc.stderr
     assert proc.stderr == ""  # the lost interrupt printed nothing
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_an_interrupt_while_the_arguments_are_parsed_is_one_line(monkeypatch, capsys, sig):
+    """The signal handlers hold before argparse builds its parsers (which on a loaded
+    machine took long enough for the test above to land a SIGINT there, in CI): Ctrl-C or
+    SIGTERM while parsing is one line and 130, and the previous SIGTERM handler is back."""
+    from davinci_fluids import cli
+
+    def parser_hit_by_a_signal():
+        os.kill(os.getpid(), sig)  # delivered here, before the parser exists
+        time.sleep(1.0)  # (the handler raises at once)
+        raise AssertionError("the signal was not delivered")
+
+    before = signal.getsignal(signal.SIGTERM)
+    monkeypatch.setattr(cli, "_parser", parser_hit_by_a_signal)
+    assert cli.main(["--version"]) == 130
+    assert capsys.readouterr().err == "davinci: interrupted\n"
+    assert signal.getsignal(signal.SIGTERM) is before
+
+
+def test_an_interrupt_inside_exec_code_keeps_exit_code_130(tmp_path):
+    """CPython 3.11 flags a KeyboardInterrupt that escapes exec() of a string as unhandled
+    even once caught, and `python -m` then ends by SIGINT (−2): dataclasses and pydantic run
+    such code while the package loads, where a Ctrl-C often lands. Started with -m, an
+    interrupt raised there is one line and exit code 130."""
+    (tmp_path / "interrupted_in_exec.py").write_text(
+        "import sys\n"
+        "from davinci_fluids import cli\n"
+        "def parser():\n"
+        "    exec('raise KeyboardInterrupt')  # as a class being made when Ctrl-C lands\n"
+        "cli._parser = parser\n"
+        "sys.exit(cli.main(['--version']))\n"
+    )
+    proc = subprocess.run([sys.executable, "-m", "interrupted_in_exec"], cwd=tmp_path,
+                          capture_output=True, text=True, timeout=60)  # fmt: skip
+    assert (proc.returncode, proc.stderr) == (130, "davinci: interrupted\n")
+
+
+def test_an_interrupt_wrapped_by_the_class_machinery_is_an_interrupt(tmp_path, monkeypatch,
+                                                                     capsys):  # fmt: skip
+    """A Ctrl-C inside a __set_name__ hook (pydantic's, while its models are made) reaches
+    the boundary as a RuntimeError caused by it: reported as an interrupt, not an error."""
+    from davinci_fluids import cli
+
+    class Hook:
+        def __set_name__(self, owner, name):
+            raise KeyboardInterrupt
+
+    def make_a_class(args):
+        type("Model", (), {"field": Hook()})
+
+    monkeypatch.setattr(cli, "_validate", make_a_class)
+    assert cli.main(["validate", str(write(tmp_path, SMALL))]) == 130
+    assert capsys.readouterr().err == "davinci: interrupted\n"

@@ -12,7 +12,7 @@ saved time of a run's Dataset as
 - ``"at_rest"``: one plug holds every cell and every speed is zero within rounding.
 
 "Within rounding" is ``|v| ≤ 4 N ε (U + Δt |g|)``: N cells, ε the double-precision epsilon,
-U the largest speed of the run and Δt |g| the velocity that one step of gravity adds (the data
+U the largest speed of the run and Δt ‖g‖ the velocity that one step of gravity adds (the data
 of every implicit step is a sum of such terms, so an exact zero comes out as a multiple of
 their rounding; a body force is not counted). A channel posed exactly at its threshold,
 ρ g L = 2 γ_w σ, gives speeds of 1.7e-18 where this bound is 2.2e-17.
@@ -43,7 +43,7 @@ def flow_states(ds: Any, *, acceleration: float = 0.0) -> list[str]:
         One run's Dataset (result.nc): its ``plug_id`` map and velocity variables on
         ``time`` first; cells outside a duct's section are NaN and not counted.
     acceleration : float
-        |g| [m s⁻²], for the rounding floor Δt |g| of a state at rest (module docstring).
+        ‖g‖ [m s⁻²], for the rounding floor Δt ‖g‖ of a state at rest (module docstring).
     """
     speeds = np.zeros(ds["plug_id"].shape)
     for name in VELOCITY_VARIABLES:

@@ -83,8 +83,7 @@ def plot_profiles(
         ax.plot(x, v, color=color, lw=1.4)
         sel = np.flatnonzero(np.isclose(ptime, times[j]))
         for k in sel:
-            left, right = table["left"][k], table["right"][k]
-            spans = [(left, right)] if left <= right else [(left, x[-1]), (x[0], right)]
+            spans = plug_spans(table["left"][k], table["right"][k], table["width"][k], x)
             for lo, hi in spans:
                 ax.axvspan(lo, hi, color=color, alpha=0.12, lw=0)
                 ax.hlines(table["velocity"][k], lo, hi, color=color, lw=3.0, alpha=0.9)
@@ -142,6 +141,21 @@ def draw_fit_families(
                 analytic_drawn = True
 
 
+def plug_spans(left: float, right: float, width: float, x: np.ndarray
+               ) -> list[tuple[float, float]]:  # fmt: skip
+    """The intervals of x a 1D plug covers, from its plug-table edges: one; two where it
+    crosses a periodic channel's seam (``left > right``); the whole domain, face to face,
+    where it fills a periodic channel (its edges then coincide and its width is the
+    domain's length)."""
+    dx = float(x[1] - x[0]) if x.size > 1 else 0.0
+    a, b = float(x[0]) - 0.5 * dx, float(x[-1]) + 0.5 * dx
+    if width >= (b - a) * (1.0 - 1e-9):
+        return [(a, b)]
+    if left <= right:
+        return [(left, right)]
+    return [(left, b), (a, right)]
+
+
 def plot_growth(
     ds: xr.Dataset, summary: list[dict], path: str | Path | None = None, *, ax: Axes | None = None
 ) -> Figure:
@@ -188,9 +202,7 @@ def plot_plug_diagram(
     for k in range(t.size):
         j = int(np.searchsorted(times, t[k]))
         lo_t, hi_t = edges[j], edges[j + 1]
-        left, right = table["left"][k], table["right"][k]
-        spans = [(left, right)] if left <= right else [(left, x[-1]), (x[0], right)]
-        for lo, hi in spans:
+        for lo, hi in plug_spans(table["left"][k], table["right"][k], table["width"][k], x):
             ax.fill_between([lo, hi], lo_t, hi_t, color=colors[int(ids[k]) % 10], lw=0)
     pipe = str(ds.attrs.get("geometry", "")).startswith("pipe")
     ax.set_xlim(x[0] - 0.5 * (x[1] - x[0]), x[-1] + 0.5 * (x[1] - x[0]))
