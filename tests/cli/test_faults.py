@@ -525,17 +525,20 @@ class _OsRaisingAfter:
         return call
 
 
-@pytest.mark.parametrize("after", ["close", "fsync", "chmod", "replace"])
+@pytest.mark.parametrize("after", ["open", "close", "fsync", "chmod", "replace"])
 def test_an_interrupt_inside_an_output_write_leaves_no_temporary_file(
     tmp_path, monkeypatch, after
 ):
-    """What the kill tests hit by chance (a SIGINT just after ``mkstemp``), made certain: the
-    file is the old one or the new one, and no temporary file is left."""
+    """What the kill tests hit by chance (a SIGINT or SIGTERM just after the temporary file is
+    created: with mkstemp, before its name was returned), made certain: the file is the old
+    one or the new one, and no temporary file is left."""
+    from davinci_fluids import _files
     from davinci_fluids.io import output
 
     target = tmp_path / "summary.json"
     target.write_text("old\n")
     monkeypatch.setattr(output, "os", _OsRaisingAfter(after))
+    monkeypatch.setattr(_files, "os", _OsRaisingAfter(after))  # the creation: open, close
     with pytest.raises(KeyboardInterrupt):
         output.atomic_write_text(target, "new\n")
     monkeypatch.undo()
@@ -543,15 +546,17 @@ def test_an_interrupt_inside_an_output_write_leaves_no_temporary_file(
     assert temporaries(tmp_path) == [], "the interrupted write left its temporary file"
 
 
-@pytest.mark.parametrize("after", ["fsync", "replace"])
+@pytest.mark.parametrize("after", ["open", "fsync", "replace"])
 def test_an_interrupt_inside_a_checkpoint_write_keeps_the_previous_one(
     tmp_path, monkeypatch, valid_checkpoint, after
 ):
+    from davinci_fluids import _files
     from davinci_fluids.simulation import checkpoint as ck
 
     (tmp_path / CHECKPOINT).write_bytes(valid_checkpoint.mid)
     state = ck.read_checkpoint(tmp_path).state
     monkeypatch.setattr(ck, "os", _OsRaisingAfter(after))
+    monkeypatch.setattr(_files, "os", _OsRaisingAfter(after))  # the temporary's creation
     with pytest.raises(KeyboardInterrupt):
         ck.write_checkpoint(state, tmp_path, config=valid_checkpoint.config)
     monkeypatch.undo()

@@ -1,7 +1,7 @@
 """Writing a run's products: result.nc, plugs.csv, summary.json and figures, atomically.
 
-Every file is written under a unique temporary name in the same directory (created
-exclusively by :func:`tempfile.mkstemp`, so no planted symlink is followed), fsynced, and moved
+Every file is written under a unique temporary name in the same directory (a random name,
+created exclusively with ``O_EXCL``, so no planted symlink is followed), fsynced, and moved
 into place with :func:`os.replace`: an interrupted write never leaves a truncated file, and an
 existing file is replaced only by a complete new one.  result.nc is first made in memory, so a
 full disk is an ordinary ``OSError`` on a plain write (HDF5 writing to a full disk can crash).
@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from davinci_fluids._files import temporary_file
 from davinci_fluids._lazy import lazy_module
 from davinci_fluids.analysis.channel_records import PLUG_COLUMNS
 from davinci_fluids.analysis.plug_table import has_plug_table, plug_table
@@ -33,25 +34,15 @@ xr = lazy_module("xarray")  # loaded on first use: a validation does not need it
 def atomic_write(path: Path, write: Callable[[Path], None]) -> None:
     """Call ``write(tmp_path)`` and move the result onto ``path`` in one step."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp_path: Path | None = None
-    try:
-        # keep the real suffix last: writers such as matplotlib pick the format from it
-        fd, tmp = tempfile.mkstemp(
-            prefix=f".{path.stem}.", suffix=f".tmp{path.suffix}", dir=path.parent
-        )
-        tmp_path = Path(tmp)  # known before anything can fail, so that it is always removed
-        os.close(fd)
+    with temporary_file(path.parent, f".{path.stem}.", path.suffix) as tmp_path:
         write(tmp_path)
         with open(tmp_path, "rb+") as fh:  # on disk before it takes the real name
             os.fsync(fh.fileno())
-        # mkstemp creates 0600 files; give the result the usual permissions under the umask
+        # created 0600 (as mkstemp does); give the result the usual permissions under the umask
         umask = os.umask(0)
         os.umask(umask)
         os.chmod(tmp_path, 0o666 & ~umask)
         os.replace(tmp_path, path)
-    finally:
-        if tmp_path is not None and tmp_path.exists():
-            tmp_path.unlink()
 
 
 def atomic_write_text(path: Path, text: str) -> None:

@@ -32,7 +32,6 @@ import hashlib
 import io
 import json
 import os
-import tempfile
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -40,6 +39,7 @@ from typing import Any
 
 import numpy as np
 
+from davinci_fluids._files import temporary_file
 from davinci_fluids._version import __version__
 from davinci_fluids.errors import ConfigError
 from davinci_fluids.fields import State
@@ -202,16 +202,12 @@ def write_checkpoint(
     buffer = io.BytesIO()
     np.savez(buffer, **payload)
     directory.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=".checkpoint.", suffix=".tmp", dir=directory)
-    try:
-        with os.fdopen(fd, "wb") as fh:
+    with temporary_file(directory, ".checkpoint.", "") as tmp:
+        with open(tmp, "wb") as fh:
             fh.write(buffer.getbuffer())
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, directory / CHECKPOINT_NAME)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
     fsync_directory(directory)
 
 
