@@ -70,8 +70,7 @@ def _products(spec: SweepSpec, records: list[dict], out: Path) -> None:
     members = spec.members()
     for m, record in zip(members, records, strict=True):
         assert record["status"] == "complete", record
-        m.status, m.seconds, m.fits = "complete", record["seconds"], record["fits"]
-        m.arrest, m.data, m.nbytes = record["arrest"], record.get("dataset"), record["nbytes"]
+        m.take(record)
     # the members' directories are where the sweep keeps them: out/members/NAME
     sweeps._write_products(spec, members, out, "auto")
 

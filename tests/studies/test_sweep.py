@@ -285,6 +285,9 @@ def test_a_large_sweep_is_written_as_zarr_chunk_by_chunk_with_the_same_data(
     assert ds.velocity.chunks is not None  # opened lazily
     xr.testing.assert_equal(ds.load(), ds_nc)
     assert ds.attrs["members"] == ds_nc.attrs["members"]
+    again = sweep(out_dir=out, resume=True, progress=False)  # a store replaces the store
+    xr.testing.assert_equal(again.load(), ds_nc)
+    assert not [p.name for p in out.iterdir() if p.name.startswith(".sweep.")]  # no temporaries
     monkeypatch.setattr(sweeps, "ZARR_FROM", 2**30)
     sweep(out_dir=out, resume=True, progress=False)
     assert (out / "sweep.nc").is_file() and not (out / "sweep.zarr").exists()

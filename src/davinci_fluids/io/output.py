@@ -14,7 +14,6 @@ import csv
 import io
 import json
 import os
-import tempfile
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -85,30 +84,21 @@ def write_zarr(ds: xr.Dataset, path: Path) -> None:
     because the chunks are reads of the members' files, which a local thread pool would only
     contend for.
     """
-    import shutil
-
     import dask
 
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{path.stem}.", suffix=".tmp.zarr", dir=path.parent))
-    old = None
-    try:
-        for variable in ds.variables.values():
-            variable.encoding = {}  # the members' netCDF encodings mean nothing to Zarr
+    for variable in ds.variables.values():
+        variable.encoding = {}  # the members' netCDF encodings mean nothing to Zarr
+    with (temporary_file(path.parent, f".{path.stem}.", ".zarr", is_directory=True) as tmp,
+          temporary_file(path.parent, f".{path.stem}.", ".old.zarr", is_directory=True) as old):  # fmt: skip
         with dask.config.set(scheduler="synchronous"):
             # Zarr format 2: its specification covers the text variables (member configs and
             # summaries) that format 3 has no stable data type for yet, and every Zarr reader
             # reads it; consolidated metadata opens the store in one read
             ds.to_zarr(tmp, mode="w", zarr_format=2, consolidated=True)
-        if path.exists():  # keep the old store until the new one has its name
-            old = path.with_name(f".{path.name}.old-{os.getpid()}")
+        if path.exists():  # the old store, kept until the new one has its name, then removed
             os.replace(path, old)
         os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            shutil.rmtree(tmp)
-        if old is not None and old.exists():
-            shutil.rmtree(old)
 
 
 def plug_table_csv(ds: xr.Dataset) -> str:

@@ -92,6 +92,13 @@ class Member:
     #: the in-memory size of the member's result.nc (None: not known yet)
     nbytes: int | None = None
 
+    def take(self, record: Mapping[str, Any]) -> None:
+        """Take the outcome of a run of this member (:func:`run_member`'s record)."""
+        self.status, self.error = record["status"], record.get("error", "")
+        self.seconds, self.fits = record.get("seconds", float("nan")), record.get("fits", [])
+        self.arrest = record.get("arrest", {})
+        self.data, self.nbytes = record.get("dataset"), record.get("nbytes")
+
     def overrides(self) -> list[str]:
         """The ``--set`` items that make this member from the base config."""
         return [f"{key}={toml_value(value)}" for key, value in self.values.items()]
@@ -411,10 +418,7 @@ def _run_members(spec, members, todo, out, scheduler, workers, progress) -> None
             except Exception as exc:  # noqa: BLE001 - the worker died: the member failed
                 record = {"status": "failed", "error": f"worker lost: {type(exc).__name__}: "
                           f"{exc}", "fits": []}  # fmt: skip
-            m.status, m.error = record["status"], record.get("error", "")
-            m.seconds, m.fits = record.get("seconds", float("nan")), record.get("fits", [])
-            m.arrest = record.get("arrest", {})
-            m.data, m.nbytes = record.get("dataset"), record.get("nbytes")
+            m.take(record)
             bar.update(1)
             bar.set_postfix_str(f"{m.name} {m.status}")
             _write_members(spec, members, out, partial=True)  # the table so far
@@ -562,7 +566,7 @@ def _coordinate(value: Any) -> Any:
 #: the variables a sweep adds to its members' data
 MEMBER_VARS = {
     "member_config": "member effective config (TOML)",
-    "member_summary": "member summary.json (JSON: growth fits, thresholds, certificates)",
+    "member_summary": "member summary.json (JSON: growth fits, arrest, certificates)",
     "member_status": "member status (complete, or the error)",
     "member_name": "member run directory under members/",
 }
