@@ -51,7 +51,7 @@ from plane_helpers import plane_solver, run_plane  # noqa: E402
 import davinci_fluids.solvers.plane.solver as plane_solver_mod  # noqa: E402
 from davinci_fluids.prox import operators  # noqa: E402
 from davinci_fluids.prox.tv2d import tv2d  # noqa: E402
-from davinci_fluids.solvers.plane import energy, mac  # noqa: E402
+from davinci_fluids.solvers.plane import _dual_kernel, energy, mac  # noqa: E402
 
 _F = "exp(-20*((x-0.5)**2+(y-0.5)**2))"
 BUMP = [f"0.5*{_F}", _F]  # as in tests/solvers/test_plane.py
@@ -94,6 +94,8 @@ def instrument() -> None:
                 setattr(cls, name, _timed(block, cls.__dict__[name]))
     for name in ("apply", "adjoint", "apply_abs"):
         setattr(mac.SparseOperator, name, _timed("sparse", mac.SparseOperator.__dict__[name]))
+    call = _dual_kernel.CompiledInnerLoop.__call__
+    _dual_kernel.CompiledInnerLoop.__call__ = _timed("compiled", call)
 
 
 def reset() -> None:
@@ -106,9 +108,10 @@ def loop_dt(n: int, cfl: float = 0.4) -> float:
     return 0.9 * cfl * (1.0 / n) / 1.5
 
 
-def bench_one(n: int, steps: int, friction: float, tol: float) -> dict:
+def bench_one(n: int, steps: int, friction: float, tol: float, compiled: bool = True) -> dict:
     dt = loop_dt(n)
     solver = plane_solver((n, n), friction=friction, tolerance=tol)
+    solver.compiled = compiled
     reset()
     t0 = time.perf_counter()
     ds = run_plane(solver, BUMP, t_end=steps * dt, dt=dt, snapshots=2)
@@ -116,7 +119,8 @@ def bench_one(n: int, steps: int, friction: float, tol: float) -> dict:
     nsteps = int(ds.sizes["step"])
     sub = int(ds.step_substeps.values.sum())
     it = ds.step_iterations.values
-    row = dict(n=n, dt=dt, steps=nsteps, substeps=sub, wall=wall, **dict(TIMES),
+    row = dict(n=n, dt=dt, steps=nsteps, substeps=sub, wall=wall, **dict(TIMES), loop=compiled,
+               fields={k: ds[k].values.copy() for k in ("density", "velocity_x", "velocity_y")},
                calls=dict(CALLS), iters=float(it.sum()) / max(sub, 1),
                gap=float(ds.step_gap.values.max()))  # fmt: skip
     # tv2d on the comparable scalar problem (same grid, weights, data, tolerance)
@@ -137,23 +141,27 @@ def bench_one(n: int, steps: int, friction: float, tol: float) -> dict:
 
 
 def table(rows: list[dict]) -> str:
-    head = ("| cells | dt | steps (substeps) | steps/s | s/step | transport [s/substep] | "
-            "implicit [s/substep] | pressure | friction | sparse products | rest of implicit "
-            "| FISTA it./substep | tv2d [s] (it.) | implicit / tv2d |")  # fmt: skip
-    out = [head, "|" + "---:|" * 14]
+    head = ("| cells | dual loop | dt | steps (substeps) | steps/s | s/step | transport [s/substep] | "
+            "implicit [s/substep] | compiled loop | pressure | friction | sparse products | rest of implicit "
+            "| FISTA it./substep | tv2d [s] (it.) | implicit / tv2d | Python / compiled |")  # fmt: skip
+    out = [head, "|" + "---:|" * 17]
+    python = {r["n"]: r for r in rows if not r["loop"]}
     for r in rows:
         s = max(r["substeps"], 1)
         imp = r.get("implicit", 0.0)
-        parts = [r.get(k, 0.0) for k in ("pressure", "friction", "sparse")]
+        parts = [r.get(k, 0.0) for k in ("compiled", "pressure", "friction", "sparse")]
         rest = imp - sum(parts)
         pc = [f"{100 * p / imp:.0f} %" if imp > 0 else "-" for p in (*parts, rest)]
         imp_s = imp / s
+        ref = python.get(r["n"]) if r["loop"] else None
+        ratio = f"{ref['step'] / r['step']:.2f}" if ref else "-"
         out.append(
-            f"| {r['n']}² | {r['dt']:.3g} | {r['steps']} ({r['substeps']}) | "
+            f"| {r['n']}² | {'compiled' if r['loop'] else 'Python'} | {r['dt']:.3g} | "
+            f"{r['steps']} ({r['substeps']}) | "
             f"{r['steps'] / r['step']:.3g} | {r['step'] / r['steps']:.3g} | "
             f"{r.get('transport', 0.0) / s:.3g} | {imp_s:.3g} | {pc[0]} | {pc[1]} | {pc[2]} | "
-            f"{pc[3]} | {r['iters']:.0f} | {r['tv2d']:.3g} ({r['tv2d_iters']}) | "
-            f"{imp_s / r['tv2d']:.3g} |"
+            f"{pc[3]} | {pc[4]} | {r['iters']:.0f} | {r['tv2d']:.3g} ({r['tv2d_iters']}) | "
+            f"{imp_s / r['tv2d']:.3g} | {ratio} |"
         )
     return "\n".join(out)
 
@@ -170,12 +178,19 @@ def main(argv=None) -> None:
     ap.add_argument("--results", type=Path, default=HERE / "RESULTS.md")
     args = ap.parse_args(argv)
     instrument()
-    bench_one(8, 1, args.friction, args.tolerance)  # warm-up: imports, numba
+    for compiled in (False, True):
+        bench_one(8, 1, args.friction, args.tolerance, compiled)  # warm-up: imports, numba
     a = cpu_snapshot()
     rows = []
     for n in args.cells:
-        rows.append(bench_one(n, args.steps, args.friction, args.tolerance))
-        print(table(rows[-1:]).splitlines()[-1], flush=True)
+        # the Python loop (the readable twin) and the compiled loop, side by side on one grid
+        for compiled in (False, True):
+            rows.append(bench_one(n, args.steps, args.friction, args.tolerance, compiled))
+            print(table(rows[-2:] if compiled else rows[-1:]).splitlines()[-1], flush=True)
+        same = all(np.array_equal(rows[-1]["fields"][k], rows[-2]["fields"][k])
+                   for k in rows[-1]["fields"])  # fmt: skip
+        print(f"{n}²: compiled and Python fields bitwise equal: {same}", flush=True)
+        rows[-1]["bitwise"] = same
     b = cpu_snapshot()
     text = table(rows)
     date = datetime.now(UTC).strftime("%Y-%m-%d %H:%M UTC")
@@ -184,7 +199,11 @@ def main(argv=None) -> None:
         f"{' '.join(map(str, args.cells))} --steps {args.steps}`\n"
         f"- periodic box, log law LOG_P1, strain_rate closure, BUMP, friction "
         f"{args.friction}, tolerance {args.tolerance:g}, dt = 0.9·0.4·h/1.5\n"
-        "- pressure / friction / sparse / rest: shares of the implicit solve's time"
+        "- compiled loop / pressure / friction / sparse / rest: shares of the implicit solve's "
+        "time (with the compiled loop, the last four are the gap checks, the polish and the setup)\n"
+        "- Python / compiled: s/step of the Python loop (the readable twin) over the compiled "
+        "loop's, the same grid in the same run; fields of the two bitwise equal: "
+        + ", ".join(f"{r['n']}² {r.get('bitwise')}" for r in rows if r["loop"])
     )
     print()
     print(text)

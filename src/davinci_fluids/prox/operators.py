@@ -717,6 +717,23 @@ class GroupNorm(Functional):
     def proxdual(self, y, tau):
         return self.project(y)
 
+    def compiled_block(self, shape: tuple[int, ...]) -> tuple | None:
+        """This functional on a block of ``shape`` as the compiled dual loop takes it
+        (:mod:`davinci_fluids.solvers.plane._dual_kernel`): ``("ball", group size, weights per
+        group)``,
+        or None unless the groups are contiguous trailing axes."""
+        ndim = len(shape)
+        axes = tuple(sorted(a % ndim for a in self.group_axes)) if ndim else ()
+        if axes != tuple(range(ndim - len(axes), ndim)):
+            return None
+        outer = tuple(shape[: ndim - len(axes)])
+        size = int(np.prod([shape[a] for a in axes], dtype=np.int64)) if axes else 1
+        try:
+            weights = np.broadcast_to(self.weights, outer)
+        except ValueError:
+            return None
+        return "ball", size, np.ascontiguousarray(weights, dtype=np.float64).ravel()
+
     def _feasible(self, q) -> bool:
         n, _ = self._norms(np.asarray(q, dtype=np.float64))
         return bool(np.all(n <= self._w(n.shape) * (1.0 + _FEASIBLE_SLACK) + _TINY))
@@ -772,6 +789,19 @@ class WallTerm(GroupNorm):
 
     def proxdual(self, y, tau):
         return self.project(np.asarray(y, dtype=np.float64) - tau * self.value)
+
+    def compiled_block(self, shape: tuple[int, ...]) -> tuple | None:
+        """``("wall", weights, values)`` per entry for the compiled dual loop
+        (:mod:`davinci_fluids.solvers.plane._dual_kernel`); None for vector groups."""
+        if self.group_axes:
+            return None
+        try:
+            weights = np.broadcast_to(self.weights, shape)
+            value = np.broadcast_to(self.value, shape)
+        except ValueError:
+            return None
+        return ("wall", np.ascontiguousarray(weights, dtype=np.float64).ravel(),
+                np.ascontiguousarray(value, dtype=np.float64).ravel())  # fmt: skip
 
     def conjugate(self, q):
         if not self._feasible(q):

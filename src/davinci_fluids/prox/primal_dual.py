@@ -251,6 +251,7 @@ def solve_certified(
     rescale: bool = True,
     polish: Callable[[np.ndarray], np.ndarray] | None = None,
     atol: float = 0.0,
+    inner_loop: Callable | None = None,
 ) -> CertifiedResult:
     r"""Solve ``min_u ½‖u − w‖²_M + g(K u)`` by accelerated projected gradient on its dual,
     stopped on a certified relative duality gap.
@@ -302,6 +303,13 @@ def solve_certified(
         projection onto rigid motions of a region believed to be a plug).  Tried once the gap
         is within 10³ times its target (10³·tol relative, or 10³·atol); the candidate's gap is evaluated with the same dual and it is
         kept only if that certified gap is lower.  A wrong candidate cannot pass.
+    inner_loop : callable, optional
+        ``(M, w, K, g) ↦`` a compiled twin of the iterations between two gap checks, or None
+        where it cannot compile that problem (then, and by default, the Python loop
+        :func:`_fista_iterations` runs).  The plane passes
+        :func:`davinci_fluids.solvers.plane._dual_kernel.compile_inner_loop`, which repeats
+        the Python loop's operations in order: the same iterates, answer and certificate, bit
+        for bit.  The gap checks and the polish stay in Python either way.
 
     Returns
     -------
@@ -412,8 +420,10 @@ def solve_certified(
         if q0 is not None and not np.all(np.isfinite(q0)):
             raise ValueError("dual0 must be finite")
         atol_n = float(_ldexp(atol, -e_energy))
+        inner = None if inner_loop is None else inner_loop(prob.m, prob.w, prob.K, prob.g)
         run = _iterate(prob, q0 if q0 is None else _ldexp(q0, -e_dual), tol, atol_n, max_iter,
-                       check_every, polish, ks, exact_zero=rescale and g.nonnegative)  # fmt: skip
+                       check_every, polish, ks, exact_zero=rescale and g.nonnegative,
+                       inner=inner)  # fmt: skip
         primal, dual_value, gap_abs = (float(_ldexp(x, e_energy)) for x in
                                        (run.ev.primal, run.ev.dual, run.ev.gap))  # fmt: skip
         u = _ldexp(run.u, ks)
@@ -448,14 +458,48 @@ class _Run:
     polished: bool
 
 
+def _fista_iterations(prob: _Problem, count: int, t: float, tau: float, q: np.ndarray,
+                      q_old: np.ndarray, z: np.ndarray, z_old: np.ndarray) -> tuple:  # fmt: skip
+    """``count`` FISTA iterations with gradient restart on the dual of ``prob`` from the state
+    ``(q, q_old, z = Kᵀq, z_old, t)``; returns the new state and the number of restarts.
+
+    One iteration: ``y = q + β(q − q_old)`` (``Kᵀy`` by linearity from z), the projected
+    gradient step ``q⁺ = prox_{τg*}(y + τ K u(y))``, ``z⁺ = Kᵀq⁺``, and the momentum reset when
+    ``<y − q⁺, q⁺ − q> > 0``.  The readable twin of
+    :func:`davinci_fluids.solvers.plane._dual_kernel.fista_iterations`.
+    """
+    g, K = prob.g, prob.K
+    restarts = 0
+    for _ in range(count):
+        t_new = 0.5 * (1.0 + math.sqrt(1.0 + 4.0 * t * t))
+        beta = (t - 1.0) / t_new
+        zy = z + beta * (z - z_old)  # = Kᵀy, by linearity
+        y = q + beta * (q - q_old)
+        q_new = g.proxdual(y + tau * K.apply(prob.primal_of(zy)), tau)
+        z_new = K.adjoint(q_new)
+        restart = float(np.sum((y - q_new) * (q_new - q))) > 0.0
+        q_old, z_old, q, z = q, z, q_new, z_new
+        if restart:
+            t = 1.0
+            restarts += 1
+        else:
+            t = t_new
+    return q, q_old, z, z_old, t, restarts
+
+
 def _iterate(prob: _Problem, q0: np.ndarray | None, tol: float, atol: float, max_iter: int,
-             check_every: int, polish, ks: int, exact_zero: bool = False) -> _Run:  # fmt: skip
+             check_every: int, polish, ks: int, exact_zero: bool = False,
+             inner=None) -> _Run:  # fmt: skip
     """FISTA with gradient restart on the dual of ``prob``, stopped on the certified gap.
 
     ``exact_zero``: ``g ≥ 0`` and the problem is normalised (data of order 1), so a computed
     ``P(u) = 0`` certifies ``u`` exactly (``0 ≤ min P ≤ P(u)``) rather than an underflow.
+    ``inner``: the compiled twin of the iterations between two checks
+    (:class:`~davinci_fluids.solvers.plane._dual_kernel.CompiledInnerLoop`), or None for the
+    Python loop.
     """
     g, K = prob.g, prob.K
+
     q = np.zeros(K.range_shape) if q0 is None else g.project(q0)
     z = K.adjoint(q)
     q_old, z_old = q, z
@@ -530,18 +574,11 @@ def _iterate(prob: _Problem, q0: np.ndarray | None, tol: float, atol: float, max
                         f"not converged: the relative gap stagnates at {best:.3e} (no 10% decrease "
                         f"between iterations {it // 2} and {it}) above tol {tol:.1e}; {why}"),
                         restarts, polished)  # fmt: skip
-        for _ in range(min(check_every, max_iter - it)):
-            t_new = 0.5 * (1.0 + math.sqrt(1.0 + 4.0 * t * t))
-            beta = (t - 1.0) / t_new
-            zy = z + beta * (z - z_old)  # = Kᵀy, by linearity
-            y = q + beta * (q - q_old)
-            q_new = g.proxdual(y + tau * K.apply(prob.primal_of(zy)), tau)
-            z_new = K.adjoint(q_new)
-            restart = float(np.sum((y - q_new) * (q_new - q))) > 0.0
-            q_old, z_old, q, z = q, z, q_new, z_new
-            if restart:
-                t = 1.0
-                restarts += 1
-            else:
-                t = t_new
-            it += 1
+        count = min(check_every, max_iter - it)
+        if inner is None:
+            q, q_old, z, z_old, t, new_restarts = _fista_iterations(prob, count, t, tau, q,
+                                                                    q_old, z, z_old)  # fmt: skip
+        else:
+            q, q_old, z, z_old, t, new_restarts = inner(count, t, tau, q, q_old, z, z_old)
+        restarts += new_restarts
+        it += count

@@ -107,6 +107,17 @@ class StoredEnergy(Functional):
         Q = Y - sigma * (self.rho - r)
         return (Q / a).reshape(np.shape(y))
 
+    def compiled_block(self, shape: tuple[int, ...]) -> tuple | None:
+        """``("stored", law, ρ, φ, A, α)`` for the compiled dual loop
+        (:mod:`davinci_fluids.solvers.plane._dual_kernel`); None for a law with no compiled
+        twin (an ``expression`` law)."""
+        from davinci_fluids.model._pressure_kernel import law_parameters
+
+        law = law_parameters(self.eos)
+        if law is None or int(np.prod(shape)) != self.rho.size:
+            return None
+        return "stored", law, self.rho, self.phi, self.area, self.scale
+
     def fenchel_young(self, y, q):
         a = self.scale
         yy = np.asarray(y, dtype=np.float64).ravel() / a

@@ -44,6 +44,7 @@ from scipy.ndimage import distance_transform_edt
 
 from davinci_fluids.prox.operators import GroupNorm, WallTerm
 from davinci_fluids.prox.primal_dual import solve_certified
+from davinci_fluids.solvers.plane._dual_kernel import compile_inner_loop
 from davinci_fluids.solvers.plane.energy import StoredEnergy
 from davinci_fluids.solvers.plane.mac import (
     NODE_COMPONENTS,
@@ -164,6 +165,7 @@ def implicit_step(
     max_outer: int = 30,
     density_floor: float = 0.0,
     order: int = 2,
+    compiled: bool = True,
 ) -> ImplicitResult:
     """One implicit step (see module docstring).
 
@@ -196,6 +198,10 @@ def implicit_step(
         Lower bound of the face masses' density [kg m⁻³] (vacuum faces keep a tiny inertia).
     order
         1 or 2: reconstruction order of ρ̂.
+    compiled
+        Run the dual iterations in the compiled loop (:mod:`._dual_kernel`;
+        an ``expression`` law always runs in Python).  Its iterates equal the Python loop's bit
+        for bit: the switch changes the time, not the answer.
     """
     nx, ny = layout.nx, layout.ny
     A = layout.area
@@ -264,7 +270,8 @@ def implicit_step(
         if wall_rows:
             e_ref += v_ref * float(np.sum(Wcoef))
         result = solve_certified(mass, data, ops, fns_k, tol=tol, max_iter=max_iter, dual0=q0,
-                                 rescale=False, atol=tol * e_ref, polish=polish)  # fmt: skip
+                                 rescale=False, atol=tol * e_ref, polish=polish,
+                                 inner_loop=compile_inner_loop if compiled else None)  # fmt: skip
         return result, e_ref
 
     # candidates whose near-rigid regions are made exactly rigid (kept only if certified

@@ -400,6 +400,11 @@ class SparseOperator(LinearOperator):
     def norm_bound(self):
         return self._norm
 
+    @property
+    def csr_matrix(self) -> sp.csr_matrix:
+        """The matrix, for the certified solver's compiled loop (``_dual_kernel``)."""
+        return self.matrix
+
     def apply_abs(self, u):
         return (self.abs_matrix @ np.abs(np.ravel(u))).reshape(self.range_shape)
 

@@ -121,6 +121,9 @@ class PlaneSolver:
         self.material, self.forcing, self.walls, self.grid = material, forcing, walls, grid
         self.cfl, self.tolerance, self.max_iter = float(cfl), float(tolerance), int(max_iter)
         self.order, self.max_retries = int(order), int(max_retries)
+        # the dual iterations in the compiled loop (solvers/plane/_dual_kernel.py); False runs its readable
+        # twin, the Python loop, which gives the same iterates (tests/solvers/test_plane_compiled.py)
+        self.compiled = True
         nx, ny = grid.shape
         self.layout = MacLayout(nx, ny, grid.spacing[0], grid.spacing[1], tuple(grid.periodic))
         xc, yc = grid.centers(0), grid.centers(1)
@@ -242,6 +245,7 @@ class PlaneSolver:
             gravity=self.gravity_potential, potential=self.potential, body_impulse=kick,
             tol=self.tolerance, max_iter=self.max_iter, dual0=self._dual,
             closure0=self._closure, density_floor=self.density_floor, order=self.order,
+            compiled=self.compiled,
         ), impulse  # fmt: skip
 
     def _acceptable(self, res, h: float) -> str | None:

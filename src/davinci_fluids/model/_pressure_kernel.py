@@ -1,0 +1,184 @@
+r"""Compiled scalar twins of the closed-form equations of state (:mod:`.pressure`).
+
+The plane's implicit step (docs/plane.md, "The implicit step") solves, in every cell and at
+every iteration of its dual solver, the shifted equation ``h(ρ) + k ρ = z`` of
+:meth:`EquationOfState.solve_shifted <davinci_fluids.model.pressure.EquationOfState.solve_shifted>`.
+Vectorised in NumPy that solve was more than half of the step's time (benchmarks/RESULTS.md,
+"The plane"), so this module gives the same computation, element by element, for the laws
+with closed forms, ``"power"`` and ``"log"``, to be called from compiled loops
+(:mod:`davinci_fluids.solvers.plane._dual_kernel`).  An ``"expression"`` law (tabulated splines) has
+no compiled twin: its callers use the NumPy path.
+
+The readable twins are :meth:`EquationOfState.solve_shifted`, ``_newton``, ``_invert``,
+``_enthalpy_t`` and ``_density_of_t`` of :mod:`.pressure`: the same formulas in the same
+order, with the same safeguarded Newton iteration (Numerical Recipes' ``rtsafe`` rule) and the
+same stopping test, so the two agree to the last few ulps (``tests/model/test_pressure_kernel.py``
+holds them equal on random inputs).
+
+A law is passed as a float64 vector :data:`LAW_PARAMETERS` long, built by
+:func:`law_parameters`: ``[code, P₀, ρ_c, n, t_low, t_high, ρ_top, h(0+)]``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+#: law codes of :func:`law_parameters`
+LOG, POWER = 1, 2
+#: length of a law's parameter vector
+LAW_PARAMETERS = 8
+_EPS = float(np.finfo(np.float64).eps)
+
+
+def law_parameters(eos) -> np.ndarray | None:
+    """The parameter vector of a closed-form law, or None for a law with no compiled twin.
+
+    ``[code, P₀ [Pa], ρ_c [kg m⁻³], n, t_low, t_high, ρ_top, h(0+)]``: ``t_low``/``t_high``
+    the range of ``t = ln(ρ/(ρ_c − ρ))`` that float64 densities reach, ``ρ_top`` the last
+    float below ρ_c, ``h(0+)`` the enthalpy's limit at 0 (0 or −∞).
+    """
+    law = getattr(eos, "law", None)
+    if law == "log":
+        code, exponent = LOG, 0.0
+    elif law == "power":
+        code, exponent = POWER, float(eos.exponent)
+    else:
+        return None
+    return np.array([code, float(eos.scale), float(eos.max_density), exponent, eos._t_low,
+                     eos._t_high, eos._rho_top, eos._h0], dtype=np.float64)  # fmt: skip
+
+
+_JIT = {"cache": True, "nogil": True, "error_model": "numpy"}
+
+
+@numba.njit(**_JIT)
+def expit(x: float) -> float:
+    """The logistic function ``1/(1 + e^(−x))``, as SciPy's ``expit`` evaluates it."""
+    return 1.0 / (1.0 + math.exp(-x))
+
+
+@numba.njit(**_JIT)
+def _clip(t: float, law: np.ndarray) -> float:
+    return min(max(t, law[4]), law[5])
+
+
+@numba.njit(**_JIT)
+def enthalpy_t(t: float, law: np.ndarray) -> tuple[float, float]:
+    """``h`` and ``dh/dt`` at ``t = ln(ρ/(ρ_c − ρ))`` (``_enthalpy_t`` of the law)."""
+    p0 = law[1] / law[2]
+    if law[0] == LOG:
+        return p0 * t, p0
+    n = law[3]
+    R = math.exp(t)
+    if n == 1.0:
+        return p0 * (t + 1 + R), p0 * (1 + R)
+    E = math.exp((n - 1) * t)
+    return p0 * E * (n / (n - 1) + R), p0 * n * E * (1 + R)
+
+
+@numba.njit(**_JIT)
+def _newton(z: float, k: float, start: float, lower: float, upper: float,
+            law: np.ndarray) -> float:  # fmt: skip
+    """Root in t of ``h(t) + k ρ_c s(t) − z`` (s the logistic function), bracketed by
+    ``[lower, upper]``: ``pressure._newton`` for one element (k = 0: ``h(t) = z``)."""
+    rc = law[2]
+    t, lo, hi = start, lower, upper
+    last = hi - lo
+    for _ in range(200):
+        h, dh = enthalpy_t(t, law)
+        if k != 0.0:
+            s, q = expit(t), expit(-t)
+            F = h + k * rc * s - z
+            dF = dh + k * rc * s * q
+        else:
+            F = h - z
+            dF = dh
+        a = t if F < 0 else lo
+        b = t if F > 0 else hi
+        lo, hi = a, b
+        newton = t - F / dF
+        bisect = (not math.isfinite(newton)) or newton <= a or newton >= b or (
+            abs(2.0 * F) > abs(last * dF))  # fmt: skip
+        if F == 0:
+            new = t
+        elif bisect:
+            new = 0.5 * (a + b)
+        else:
+            new = newton
+        step = abs(new - t)
+        last = step
+        t = new
+        tol = 4.0 * _EPS * max(1.0, abs(new))
+        if step <= tol or b - a <= tol or F == 0:
+            break
+    return t
+
+
+@numba.njit(**_JIT)
+def invert(z: float, law: np.ndarray) -> float:
+    """The t with ``h(t) = z``, for finite ``z > h(0+)`` (the law's ``_invert``)."""
+    if law[0] == LOG:
+        return _clip(z * law[2] / law[1], law)
+    n = law[3]
+    u = z * law[2] / law[1]
+    if n == 1.0:
+        if u <= 2:  # t <= 0 there, and t < u - 1
+            upper = u - 1
+            lower = u - 1 - math.exp(u - 1)
+        else:
+            upper = min(u - 1, math.log(u))
+            gap = max(u - 1 - upper, 0.0)
+            lower = max(math.log(gap) if gap > 0 else -math.inf, 0.0)
+    elif n > 1:
+        A = n / (n - 1)
+        upper = min(math.log(u) / n, math.log(u / A) / (n - 1))
+        lower = min(math.log(u / 2) / n, math.log(u / (2 * A)) / (n - 1))
+    else:
+        B = n / (1 - n)  # u = e^((n-1)t) (e^t - B), zero at t = ln B
+        if u >= 0:
+            log_2u = math.log(2 * u) if u > 0 else -math.inf
+            log_u = math.log(u) if u > 0 else -math.inf
+            upper = max(math.log(2 * B), log_2u / n)
+            lower = max(math.log(B), log_u / n)
+        else:
+            upper = min(math.log(B), math.log(-u / B) / (n - 1))
+            lower = min(math.log(B / 2), math.log(-2 * u / B) / (n - 1))
+    upper = _clip(upper, law)
+    lower = min(_clip(lower, law), upper)
+    return _newton(z, 0.0, upper, lower, upper, law)
+
+
+@numba.njit(**_JIT)
+def density_of_t(t: float, law: np.ndarray) -> float:
+    """``ρ = ρ_c/(1 + e^(−t))``, kept below ρ_c (``_density_of_t``)."""
+    rc = law[2]
+    rho = rc - rc * expit(-t) if t > 0 else rc * expit(t)
+    return min(rho, law[6])
+
+
+@numba.njit(**_JIT)
+def solve_shifted(z: float, k: float, law: np.ndarray) -> float:
+    """The density ρ ∈ [0, ρ_c) with ``h(ρ) + k ρ = z`` (k ≥ 0), 0 where ``z <= h(0+)``,
+    the last float below ρ_c at ``z = +∞``, NaN at NaN: ``EquationOfState.solve_shifted``
+    for one element."""
+    if math.isnan(z):
+        return math.nan
+    if z <= law[7]:
+        return 0.0
+    if z == math.inf:
+        return law[6]
+    t = invert(z, law)  # the solution for k = 0, an upper bound in general
+    if k > 0:
+        lower = law[4]
+        zl = z - k * law[2]
+        if zl > law[7]:
+            lower = invert(zl, law)
+        t = _newton(z, k, t, lower, t, law)
+    return density_of_t(t, law)
+
+
+__all__ = ["LAW_PARAMETERS", "LOG", "POWER", "density_of_t", "enthalpy_t", "expit", "invert",
+           "law_parameters", "solve_shifted"]  # fmt: skip

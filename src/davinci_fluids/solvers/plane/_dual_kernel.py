@@ -1,0 +1,345 @@
+r"""Compiled inner loop of :func:`~davinci_fluids.prox.primal_dual.solve_certified` for the
+plane's implicit step (``solve_certified(..., inner_loop=compile_inner_loop)``).
+
+The certified dual solver spends its time in the FISTA iterations between two gap checks:
+one product with ``K``, one with ``Kᵀ``, one proximal map of ``g*`` and a few vector
+updates.  For the plane's implicit step (docs/plane.md) the Python loop paid about thirty
+NumPy calls per iteration on arrays of up to 9 × the number of nodes, and the pressure's
+per-cell Newton solve in NumPy; this module runs the same iterations in one compiled call.
+
+What it supports (:func:`compile_inner_loop` returns None otherwise, and the solver keeps its
+Python loop): ``K`` a :class:`~davinci_fluids.prox.operators.Stacked` stack (or a single one)
+of operators that expose a CSR matrix (``csr_blocks``), and ``g`` a
+:class:`~davinci_fluids.prox.operators.SeparableSum` (or a single functional) whose blocks
+describe themselves by ``compiled_block``:
+
+It lives with the plane, not in :mod:`davinci_fluids.prox`, because its stored-energy block
+calls the equation of state's compiled twin (:mod:`davinci_fluids.model._pressure_kernel`),
+and the prox layer sits below the physics.
+
+- ``BALL``: a :class:`~davinci_fluids.prox.operators.GroupNorm` over contiguous trailing
+  axes: ``prox_{τg*}`` is the projection of each group onto the ball of its weight;
+- ``WALL``: a :class:`~davinci_fluids.prox.operators.WallTerm` with scalar groups:
+  the projection of ``y − τV`` onto ``[−c, c]``;
+- ``STORED``: the plane's stored energy (:class:`~davinci_fluids.solvers.plane.energy.StoredEnergy`)
+  with a closed-form law: the per-cell shifted equation of
+  :func:`davinci_fluids.model._pressure_kernel.solve_shifted`.
+
+The readable twin is the Python loop of ``primal_dual._fista_iterations`` with the blocks'
+own ``proxdual`` methods.  The compiled loop does the same floating-point operations in the
+same order: each block's ``Kᵀ`` product is summed row by row and the blocks added in stack
+order, as :class:`Stacked` does, and the sums that NumPy reduces pairwise (a group's squared
+norm, the restart test's inner product) are reduced by NumPy's pairwise rule
+(:func:`pairwise_sum`), so the iterates are equal to the twin's bit for bit
+(``tests/solvers/test_plane_dual_kernel.py``, on random problems of every block kind).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+import scipy.sparse as sp
+
+from davinci_fluids.model import _pressure_kernel as PK
+
+#: block kinds of a dual vector, by the names ``compiled_block`` gives them
+STORED, BALL, WALL = 1, 2, 3
+_KINDS = {"stored": STORED, "ball": BALL, "wall": WALL}
+_JIT = {"cache": True, "nogil": True, "error_model": "numpy"}
+#: NumPy's pairwise summation block (``PW_BLOCKSIZE`` of its ``loops_utils.h``)
+_PW_BLOCK = 128
+
+
+@numba.njit(**_JIT)
+def _pairwise_leaf(a: np.ndarray, lo: int, n: int) -> float:
+    """NumPy's sum of one block of at most 128 entries (8 partial sums)."""
+    if n < 8:
+        s = 0.0  # NumPy starts from -0.0; the two only differ for a sum of -0.0 entries
+        if n > 0:
+            s = a[lo]
+            for i in range(1, n):
+                s += a[lo + i]
+        return s
+    r0, r1, r2, r3 = a[lo], a[lo + 1], a[lo + 2], a[lo + 3]
+    r4, r5, r6, r7 = a[lo + 4], a[lo + 5], a[lo + 6], a[lo + 7]
+    i = 8
+    while i < n - (n % 8):
+        r0 += a[lo + i]
+        r1 += a[lo + i + 1]
+        r2 += a[lo + i + 2]
+        r3 += a[lo + i + 3]
+        r4 += a[lo + i + 4]
+        r5 += a[lo + i + 5]
+        r6 += a[lo + i + 6]
+        r7 += a[lo + i + 7]
+        i += 8
+    s = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    while i < n:
+        s += a[lo + i]
+        i += 1
+    return s
+
+
+@numba.njit(**_JIT)
+def pairwise_sum(a: np.ndarray, lo: int, n: int) -> float:
+    """``np.sum(a[lo:lo + n])`` for a contiguous float64 vector, by NumPy's own pairwise rule
+    (blocks of at most 128 entries summed with 8 partial sums, longer ranges halved at a
+    multiple of 8 and the two halves added), so that the compiled loop rounds its reductions
+    exactly as the NumPy twin does.  The halving runs on an explicit stack: numba's cache
+    cannot reload a recursive function."""
+    if n <= _PW_BLOCK:
+        return _pairwise_leaf(a, lo, n)
+    depth = 80
+    s_lo = np.empty(depth, dtype=np.int64)
+    s_n = np.empty(depth, dtype=np.int64)
+    s_state = np.empty(depth, dtype=np.int64)
+    values = np.empty(depth)
+    top, nvalues = 0, 0
+    s_lo[0], s_n[0], s_state[0] = lo, n, 0
+    while top >= 0:
+        m = s_n[top]
+        if m <= _PW_BLOCK:
+            values[nvalues] = _pairwise_leaf(a, s_lo[top], m)
+            nvalues += 1
+            top -= 1
+            continue
+        half = m // 2
+        half -= half % 8
+        if s_state[top] == 0:  # the first half
+            s_state[top] = 1
+            s_lo[top + 1], s_n[top + 1], s_state[top + 1] = s_lo[top], half, 0
+            top += 1
+        elif s_state[top] == 1:  # the second half
+            s_state[top] = 2
+            s_lo[top + 1], s_n[top + 1], s_state[top + 1] = s_lo[top] + half, m - half, 0
+            top += 1
+        else:  # both halves done: their sum, first + second
+            nvalues -= 1
+            values[nvalues - 1] = values[nvalues - 1] + values[nvalues]
+            top -= 1
+    return values[0]
+
+
+@numba.njit(**_JIT)
+def _csr_apply(indptr, indices, data, x, out):
+    """``out = A x`` row by row, as SciPy's ``csr_matvec``."""
+    for i in range(indptr.size - 1):
+        s = 0.0
+        for jj in range(indptr[i], indptr[i + 1]):
+            s += data[jj] * x[indices[jj]]
+        out[i] = s
+
+
+@numba.njit(**_JIT)
+def _stacked_adjoint(t_ptr, t_idx, t_val, t_base, block_lo, q, out):
+    """``out = Σ_b K_bᵀ q_b``: each block's transpose product row by row, the blocks added in
+    stack order (``Stacked.adjoint``).  ``t_ptr[b]`` is block b's transposed CSR row pointer
+    into ``t_idx``/``t_val`` from ``t_base[b]``; its column indices are local to the block."""
+    n = out.size
+    for j in range(n):
+        acc = 0.0
+        for b in range(t_ptr.shape[0]):
+            s = 0.0
+            base = t_base[b]
+            lo = block_lo[b]
+            for jj in range(t_ptr[b, j], t_ptr[b, j + 1]):
+                s += t_val[base + jj] * q[lo + t_idx[base + jj]]
+            acc = s if b == 0 else acc + s
+        out[j] = acc
+
+
+@numba.njit(**_JIT)
+def _prox_blocks(v, tau, kinds, block_lo, block_hi, group, radius, value, rho, phi,
+                 stored, law, out, scratch):  # fmt: skip
+    """``out = prox_{τ g*}(v)`` block by block (each block's ``proxdual``).
+
+    ``radius``/``value`` are indexed like the dual (a ball's radius at the first entry of
+    its group); ``rho``/``phi`` per entry of the stored block; ``stored = [area, α]``.
+    """
+    for b in range(kinds.size):
+        lo, hi = block_lo[b], block_hi[b]
+        kind = kinds[b]
+        if kind == STORED:
+            area, a = stored[0], stored[1]
+            sigma = tau * a * a
+            for i in range(lo, hi):
+                Y = v[i] * a
+                z = (sigma * rho[i] - Y) / area - phi[i]
+                r = PK.solve_shifted(z, sigma / area, law)
+                Q = Y - sigma * (rho[i] - r)
+                out[i] = Q / a
+        elif kind == BALL:
+            g = group[b]
+            for c in range(lo, hi, g):
+                for k in range(g):
+                    scratch[k] = v[c + k] * v[c + k]
+                n = pairwise_sum(scratch, 0, g)
+                n = math.sqrt(n)
+                w = radius[c]
+                scale = w / (n if n > 0 else 1.0) if n > w else 1.0
+                for k in range(g):
+                    out[c + k] = v[c + k] * scale
+        else:  # WALL: project y − τV onto [−c, c]
+            for i in range(lo, hi):
+                y = v[i] - tau * value[i]
+                n = abs(y)
+                w = radius[i]
+                scale = w / (n if n > 0 else 1.0) if n > w else 1.0
+                out[i] = y * scale
+
+
+@numba.njit(**_JIT)
+def fista_iterations(count, t, tau, m, w, k_ptr, k_idx, k_val, t_ptr, t_idx, t_val, t_base,
+                     kinds, block_lo, block_hi, group, radius, value, rho, phi, stored, law,
+                     q, q_old, z, z_old):  # fmt: skip
+    """``count`` FISTA iterations with gradient restart on the dual (``_fista_iterations``),
+    updating ``q, q_old, z = Kᵀq, z_old`` in place; returns ``(t, restarts)``."""
+    nq = q.size
+    nu = z.size
+    zy = np.empty(nu)
+    u = np.empty(nu)
+    y = np.empty(nq)
+    ku = np.empty(nq)
+    q_new = np.empty(nq)
+    z_new = np.empty(nu)
+    prod = np.empty(nq)
+    scratch = np.empty(max(1, int(group.max())))
+    restarts = 0
+    for _ in range(count):
+        t_new = 0.5 * (1.0 + math.sqrt(1.0 + 4.0 * t * t))
+        beta = (t - 1.0) / t_new
+        for j in range(nu):
+            zy[j] = z[j] + beta * (z[j] - z_old[j])
+            u[j] = w[j] - zy[j] / m[j]
+        for i in range(nq):
+            y[i] = q[i] + beta * (q[i] - q_old[i])
+        _csr_apply(k_ptr, k_idx, k_val, u, ku)
+        for i in range(nq):
+            ku[i] = y[i] + tau * ku[i]
+        _prox_blocks(ku, tau, kinds, block_lo, block_hi, group, radius, value, rho, phi,
+                     stored, law, q_new, scratch)  # fmt: skip
+        _stacked_adjoint(t_ptr, t_idx, t_val, t_base, block_lo, q_new, z_new)
+        for i in range(nq):
+            prod[i] = (y[i] - q_new[i]) * (q_new[i] - q[i])
+        restart = pairwise_sum(prod, 0, nq) > 0.0
+        for i in range(nq):
+            q_old[i] = q[i]
+            q[i] = q_new[i]
+        for j in range(nu):
+            z_old[j] = z[j]
+            z[j] = z_new[j]
+        if restart:
+            t = 1.0
+            restarts += 1
+        else:
+            t = t_new
+    return t, restarts
+
+
+class CompiledInnerLoop:
+    """The packed arrays of one problem and a call that runs ``count`` iterations of its
+    compiled FISTA loop (:func:`fista_iterations`); built by :func:`compile_inner_loop`."""
+
+    def __init__(self, mass, data, blocks, functionals, shapes):
+        nu = int(np.asarray(data).size)
+        self.m = np.ascontiguousarray(
+            np.broadcast_to(mass, np.shape(data)), dtype=np.float64
+        ).ravel()
+        self.w = np.ascontiguousarray(data, dtype=np.float64).ravel()
+        sizes = [int(np.prod(s)) for s in shapes]
+        lo = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
+        nq = int(lo[-1])
+        k = sp.vstack(blocks, format="csr")
+        # 32-bit indices where SciPy has them: the products are bound by memory traffic
+        index = np.int32 if max(k.shape) < 2**31 - 1 and k.nnz < 2**31 - 1 else np.int64
+        self.k_ptr = k.indptr.astype(index)
+        self.k_idx = k.indices.astype(index)
+        self.k_val = k.data.astype(np.float64)
+        transposes = [b.T.tocsr() for b in blocks]
+        self.t_ptr = np.stack([tb.indptr.astype(index) for tb in transposes])
+        self.t_base = np.concatenate([[0], np.cumsum([tb.nnz for tb in transposes])[:-1]]).astype(
+            np.int64
+        )
+        self.t_idx = np.concatenate([tb.indices for tb in transposes]).astype(index)
+        self.t_val = np.concatenate([tb.data for tb in transposes]).astype(np.float64)
+        self.kinds = np.zeros(len(blocks), dtype=np.int64)
+        self.block_lo = lo[:-1].copy()
+        self.block_hi = lo[1:].copy()
+        self.group = np.ones(len(blocks), dtype=np.int64)
+        self.radius = np.zeros(nq)
+        self.value = np.zeros(nq)
+        self.rho = np.zeros(nq)
+        self.phi = np.zeros(nq)
+        self.stored = np.zeros(2)
+        self.law = np.zeros(PK.LAW_PARAMETERS)
+        for b, (desc, a, c) in enumerate(zip(functionals, lo[:-1], lo[1:], strict=True)):
+            kind = _KINDS[desc[0]]
+            self.kinds[b] = kind
+            if kind == BALL:
+                g, weights = desc[1], desc[2]
+                self.group[b] = g
+                self.radius[a:c:g] = weights
+            elif kind == WALL:
+                self.radius[a:c] = desc[1]
+                self.value[a:c] = desc[2]
+            else:
+                law, rho, phi, area, alpha = desc[1:]
+                self.law[:] = law
+                self.rho[a:c] = rho
+                self.phi[a:c] = phi
+                self.stored[:] = (area, alpha)
+        self.shape_u = np.shape(data)
+        self.nu = nu
+
+    def __call__(self, count, t, tau, q, q_old, z, z_old):
+        """Run ``count`` iterations from the state ``(q, q_old, z, z_old, t)``; returns the new
+        state as fresh arrays and the number of restarts."""
+        shape_q = np.shape(q)
+        q, q_old = (np.array(x, dtype=np.float64).ravel() for x in (q, q_old))
+        z, z_old = (np.array(x, dtype=np.float64).ravel() for x in (z, z_old))
+        t, restarts = fista_iterations(
+            int(count), float(t), float(tau), self.m, self.w, self.k_ptr, self.k_idx,
+            self.k_val, self.t_ptr, self.t_idx, self.t_val, self.t_base, self.kinds,
+            self.block_lo, self.block_hi, self.group, self.radius, self.value, self.rho,
+            self.phi, self.stored, self.law, q, q_old, z, z_old,
+        )  # fmt: skip
+        return (
+            q.reshape(shape_q),
+            q_old.reshape(shape_q),
+            z.reshape(self.shape_u),
+            z_old.reshape(self.shape_u),
+            t,
+            int(restarts),
+        )
+
+
+def compile_inner_loop(mass, data, K, g) -> CompiledInnerLoop | None:
+    """The compiled inner loop of ``min ½‖u − w‖²_M + g(K u)``, or None when ``K`` or ``g``
+    has a part this module does not compile (see the module docstring)."""
+    from davinci_fluids.prox.operators import SeparableSum, Stacked
+
+    operators = K.operators if isinstance(K, Stacked) else [K]
+    functionals = g.functionals if isinstance(g, SeparableSum) else [g]
+    if len(operators) != len(functionals):
+        return None
+    blocks, descs, shapes = [], [], []
+    for op, fn in zip(operators, functionals, strict=True):
+        matrix = getattr(op, "csr_matrix", None)
+        describe = getattr(fn, "compiled_block", None)
+        if matrix is None or describe is None:
+            return None
+        desc = describe(tuple(op.range_shape))
+        if desc is None:
+            return None
+        blocks.append(matrix)
+        descs.append(desc)
+        shapes.append(tuple(op.range_shape))
+    if int(np.asarray(data).size) != blocks[0].shape[1]:
+        return None
+    return CompiledInnerLoop(mass, data, blocks, descs, shapes)
+
+
+__all__ = ["BALL", "STORED", "WALL", "CompiledInnerLoop", "compile_inner_loop",
+           "fista_iterations", "pairwise_sum"]  # fmt: skip
