@@ -13,7 +13,7 @@ import json
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 import davinci_fluids as dv
@@ -109,6 +109,7 @@ def test_a_plug_slowed_to_1e_9_stays_one_plug():
     seed=st.integers(0, 2**31 - 1),
     periodic=st.booleans(),
 )
+@example(pieces=[(1, 0.0), (1, 5.0), (1, 0.0)], seed=0, periodic=True)
 def test_the_polish_flattens_rounding_runs_and_nothing_else(pieces, seed, periodic):
     """Pieces separated by jumps ≫ tol, each with noise ≤ tol/(2·length) (so its spread is
     below tol): each piece of ≥ 2 cells becomes exactly uniform at its mass-weighted mean; the
@@ -118,7 +119,10 @@ def test_the_polish_flattens_rounding_runs_and_nothing_else(pieces, seed, period
     levels = np.cumsum([1.0 + abs(v) for _, v in pieces])  # neighbouring pieces differ by ≥ 1
     sizes = [k for k, _ in pieces]
     if periodic and len(sizes) > 1 and sizes[-1]:
-        levels[-1] = levels[0] + 2 * len(sizes)  # keep the seam a real jump
+        # keep the seam a real jump, and the last piece's jump from its left neighbour too
+        # (replacing the level outright could make it equal that neighbour's: Hypothesis found
+        # pieces [(1, 0), (1, 5), (1, 0)], levels 1, 7, 7)
+        levels[-1] = max(levels[-1], levels[0] + 2 * len(sizes))
     u = np.concatenate([np.full(k, lv) for k, lv in zip(sizes, levels, strict=True)])
     n = u.size
     noise = rng.uniform(-1, 1, n) * tol / (4 * n)

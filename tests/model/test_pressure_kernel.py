@@ -57,6 +57,46 @@ def test_compiled_shifted_solve_equals_the_numpy_law(params, seed):
     assert np.all(got[ok] >= 0.0) and np.all(got[ok] < eos.max_density)
 
 
+@numba.njit(cache=True)
+def _solve_all_from(z, k, start, law):
+    rho, t = np.empty(z.size), np.empty(z.size)
+    for i in range(z.size):
+        rho[i], t[i] = PK.solve_shifted_from(z[i], k[i], start[i], law)
+    return rho, t
+
+
+@pytest.mark.parametrize("params", LAWS, ids=lambda p: f"{p['law']}-{p.get('exponent', '')}")
+@settings(max_examples=8, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1))
+def test_warm_started_solve_equals_its_twin_and_the_cold_solve(params, seed):
+    """solve_shifted_from, compiled and NumPy, from starts near the root, far from it, at the
+    ends of the range and NaN (cold): the two twins agree to 4 ulps, and both agree with the
+    cold solve_shifted to the Newton iteration's stopping test (a few ulps of t, so a relative
+    error of the density of at most 64 eps max(1, |t|))."""
+    eos = make_equation_of_state(**params)
+    law = PK.law_parameters(eos)
+    z, k = _inputs(seed)
+    rng = np.random.default_rng(seed + 1)
+    cold = eos.solve_shifted(z, k)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t_cold = np.log(cold / (eos.max_density - cold))
+    start = np.where(np.isfinite(t_cold), t_cold, 0.0) + rng.normal(size=z.size) * 10.0 ** (
+        rng.uniform(-12, 1, size=z.size)
+    )
+    start[::5] = np.nan
+    start[1::11] = -1e6
+    start[2::13] = 1e6
+    rho_np, t_np = eos.solve_shifted_from(z, k, start)
+    rho_nb, t_nb = _solve_all_from(z, k, start, law)
+    assert np.array_equal(np.isnan(rho_nb), np.isnan(rho_np))
+    ok = ~np.isnan(rho_np)
+    np.testing.assert_array_max_ulp(rho_nb[ok], rho_np[ok], maxulp=4)
+    assert np.array_equal(np.isnan(cold), np.isnan(rho_np))
+    t_size = np.abs(np.where(np.isfinite(t_np), t_np, 0.0))  # ρ = 0 (t = −∞) compares exactly
+    scale = 64 * np.finfo(float).eps * np.maximum(1.0, t_size)
+    assert np.all(np.abs(rho_np[ok] - cold[ok]) <= scale[ok] * cold[ok])
+
+
 def test_a_law_without_closed_form_has_no_compiled_twin():
     eos = make_equation_of_state(law="expression", expression="rho**2/(2 - rho)", max_density=2.0)
     assert PK.law_parameters(eos) is None

@@ -79,23 +79,37 @@ def enthalpy_t(t: float, law: np.ndarray) -> tuple[float, float]:
     return p0 * E * (n / (n - 1) + R), p0 * n * E * (1 + R)
 
 
+#: how ``_residual`` evaluates the logistic term: none (k = 0), ``expit`` of ±t (the cold
+#: solve), or s and 1 − s from one exponential (the warm-started solve)
+_PLAIN, _TWO_EXP, _ONE_EXP = 0, 1, 2
+
+
 @numba.njit(**_JIT)
-def _newton(z: float, k: float, start: float, lower: float, upper: float,
-            law: np.ndarray) -> float:  # fmt: skip
-    """Root in t of ``h(t) + k ρ_c s(t) − z`` (s the logistic function), bracketed by
-    ``[lower, upper]``: ``pressure._newton`` for one element (k = 0: ``h(t) = z``)."""
+def _residual(t: float, z: float, k: float, law: np.ndarray, mode: int) -> tuple[float, float]:
+    """``F = h(t) + k ρ_c s(t) − z`` and ``dF/dt``, the logistic term as ``mode`` says (the
+    NumPy twins' ``equation``, ``shifted_equation`` and ``warm_equation``)."""
+    h, dh = enthalpy_t(t, law)
+    if mode == _PLAIN:
+        return h - z, dh
     rc = law[2]
+    if mode == _TWO_EXP:
+        s, q = expit(t), expit(-t)
+    else:
+        e = math.exp(-t)
+        s = 1.0 / (1.0 + e)
+        q = 1.0 if math.isinf(e) else e * s
+    return h + k * rc * s - z, dh + k * rc * s * q
+
+
+@numba.njit(**_JIT)
+def _newton(z: float, k: float, start: float, lower: float, upper: float, law: np.ndarray,
+            mode: int) -> float:  # fmt: skip
+    """Root in t of ``_residual``, bracketed by ``[lower, upper]``: ``pressure._newton`` for
+    one element (Numerical Recipes' ``rtsafe`` rule, the same stopping test)."""
     t, lo, hi = start, lower, upper
     last = hi - lo
     for _ in range(200):
-        h, dh = enthalpy_t(t, law)
-        if k != 0.0:
-            s, q = expit(t), expit(-t)
-            F = h + k * rc * s - z
-            dF = dh + k * rc * s * q
-        else:
-            F = h - z
-            dF = dh
+        F, dF = _residual(t, z, k, law, mode)
         a = t if F < 0 else lo
         b = t if F > 0 else hi
         lo, hi = a, b
@@ -148,7 +162,7 @@ def invert(z: float, law: np.ndarray) -> float:
             lower = min(math.log(B / 2), math.log(-2 * u / B) / (n - 1))
     upper = _clip(upper, law)
     lower = min(_clip(lower, law), upper)
-    return _newton(z, 0.0, upper, lower, upper, law)
+    return _newton(z, 0.0, upper, lower, upper, law, _PLAIN)
 
 
 @numba.njit(**_JIT)
@@ -176,9 +190,28 @@ def solve_shifted(z: float, k: float, law: np.ndarray) -> float:
         zl = z - k * law[2]
         if zl > law[7]:
             lower = invert(zl, law)
-        t = _newton(z, k, t, lower, t, law)
+        t = _newton(z, k, t, lower, t, law, _TWO_EXP)
     return density_of_t(t, law)
 
 
+@numba.njit(**_JIT)
+def solve_shifted_from(z: float, k: float, start: float, law: np.ndarray) -> tuple[float, float]:
+    """``EquationOfState.solve_shifted_from`` for one element: ``(ρ, t)``, warm-started
+    from the previous ``t`` unless ``start`` is NaN (or k is not positive)."""
+    if math.isnan(start) or not k > 0:
+        rho = solve_shifted(z, k, law)
+        rc = law[2]
+        t = math.log(rho / (rc - rho)) if rho > 0 else (-math.inf if rho == 0 else math.nan)
+        return rho, t
+    if math.isnan(z):
+        return math.nan, math.nan
+    if z <= law[7]:
+        return 0.0, -math.inf
+    if z == math.inf:
+        return law[6], law[5]
+    t = _newton(z, k, _clip(start, law), law[4], law[5], law, _ONE_EXP)
+    return density_of_t(t, law), t
+
+
 __all__ = ["LAW_PARAMETERS", "LOG", "POWER", "density_of_t", "enthalpy_t", "expit", "invert",
-           "law_parameters", "solve_shifted"]  # fmt: skip
+           "law_parameters", "solve_shifted", "solve_shifted_from"]  # fmt: skip

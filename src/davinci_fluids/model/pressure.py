@@ -376,6 +376,66 @@ class EquationOfState:
             out[todo] = self._density_of_t(t)
         return out[()]
 
+    def solve_shifted_from(self, z: ArrayLike, k: ArrayLike,
+                           start: ArrayLike) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+        """:meth:`solve_shifted` warm-started: the density and its ``t = ln(ρ/(ρ_c − ρ))``.
+
+        Where ``start`` (a previous ``t``, broadcast with z) is not NaN, the safeguarded Newton
+        iteration starts there, clipped to ``[t_low, t_high]``, with that whole range as its
+        bracket, and evaluates the logistic function and its complement from one
+        exponential (``E = e^(−t)``, ``s = 1/(1 + E)``, ``1 − s = E s``): a nearby start
+        needs about half the steps of the cold solve, at half the exponentials per step.
+        Where ``start`` is NaN it is :meth:`solve_shifted` itself.  The two agree to the
+        iteration's stopping test (a few ulps of t).  The plane's implicit step calls it once
+        per dual iteration, each cell starting from its previous answer
+        (:class:`~davinci_fluids.solvers.plane.energy.StoredEnergy`); its compiled twin is
+        :func:`davinci_fluids.model._pressure_kernel.solve_shifted_from`.
+
+        Returns
+        -------
+        rho, t
+            ``rho`` as :meth:`solve_shifted` gives it [kg m⁻³]; ``t`` (−∞ where ρ = 0,
+            NaN where z is NaN).
+        """
+        z, k, start = np.broadcast_arrays(np.asarray(z, dtype=np.float64),
+                                          np.asarray(k, np.float64),
+                                          np.asarray(start, np.float64))  # fmt: skip
+        shape = z.shape
+        z, k, start = z.ravel(), k.ravel(), start.ravel()
+        rho = np.full(z.shape, np.nan)
+        t = np.full(z.shape, np.nan)
+        cold = np.isnan(start) | ~(k > 0)
+        if cold.any():
+            rho[cold] = self.solve_shifted(z[cold], k[cold])
+            with _quiet():
+                t[cold] = self._t_of_density(rho[cold])
+        warm = ~cold
+        rho[warm & (z <= self._h0)] = 0.0
+        t[warm & (z <= self._h0)] = -np.inf
+        top = warm & np.isposinf(z)
+        rho[top] = self._rho_top  # type: ignore[attr-defined]
+        t[top] = self._t_high  # type: ignore[attr-defined]
+        todo = warm & (z > self._h0) & np.isfinite(z)
+        if todo.any():
+            rc = self.max_density
+            zs, ks = z[todo], k[todo]
+            lower = np.full(zs.shape, self._t_low)  # type: ignore[attr-defined]
+            upper = np.full(zs.shape, self._t_high)  # type: ignore[attr-defined]
+
+            def warm_equation(tt: np.ndarray, index: np.ndarray) -> tuple:
+                h, dh = self._enthalpy_t(tt)
+                e = np.exp(-tt)
+                s = 1.0 / (1.0 + e)
+                q = np.where(np.isinf(e), 1.0, e * s)
+                kk = ks[index]
+                return h + kk * rc * s - zs[index], dh + kk * rc * s * q
+
+            with _quiet():
+                tt = _newton(warm_equation, self._clip_t(start[todo]), lower, upper)
+                t[todo] = tt
+                rho[todo] = self._density_of_t(tt)
+        return rho.reshape(shape), t.reshape(shape)
+
     def conjugate(self, p: ArrayLike) -> Values:
         """The Legendre–Fenchel conjugate ``W*(p) = sup_ρ (ρ p − W(ρ))`` [Pa].
 

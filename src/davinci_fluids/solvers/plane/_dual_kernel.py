@@ -152,11 +152,12 @@ def _stacked_adjoint(t_ptr, t_idx, t_val, t_base, block_lo, q, out):
 
 @numba.njit(**_JIT)
 def _prox_blocks(v, tau, kinds, block_lo, block_hi, group, radius, value, rho, phi,
-                 stored, law, out, scratch):  # fmt: skip
+                 stored, law, t_state, out, scratch):  # fmt: skip
     """``out = prox_{τ g*}(v)`` block by block (each block's ``proxdual``).
 
     ``radius``/``value`` are indexed like the dual (a ball's radius at the first entry of
-    its group); ``rho``/``phi`` per entry of the stored block; ``stored = [area, α]``.
+    its group); ``rho``/``phi`` per entry of the stored block; ``stored = [area, α]``;
+    ``t_state`` the stored block's warm starts, read and updated (``StoredEnergy.t_state``).
     """
     for b in range(kinds.size):
         lo, hi = block_lo[b], block_hi[b]
@@ -167,7 +168,8 @@ def _prox_blocks(v, tau, kinds, block_lo, block_hi, group, radius, value, rho, p
             for i in range(lo, hi):
                 Y = v[i] * a
                 z = (sigma * rho[i] - Y) / area - phi[i]
-                r = PK.solve_shifted(z, sigma / area, law)
+                r, t = PK.solve_shifted_from(z, sigma / area, t_state[i - lo], law)
+                t_state[i - lo] = t
                 Q = Y - sigma * (rho[i] - r)
                 out[i] = Q / a
         elif kind == BALL:
@@ -193,7 +195,7 @@ def _prox_blocks(v, tau, kinds, block_lo, block_hi, group, radius, value, rho, p
 @numba.njit(**_JIT)
 def fista_iterations(count, t, tau, m, w, k_ptr, k_idx, k_val, t_ptr, t_idx, t_val, t_base,
                      kinds, block_lo, block_hi, group, radius, value, rho, phi, stored, law,
-                     q, q_old, z, z_old):  # fmt: skip
+                     t_state, q, q_old, z, z_old):  # fmt: skip
     """``count`` FISTA iterations with gradient restart on the dual (``_fista_iterations``),
     updating ``q, q_old, z = Kᵀq, z_old`` in place; returns ``(t, restarts)``."""
     nq = q.size
@@ -219,7 +221,7 @@ def fista_iterations(count, t, tau, m, w, k_ptr, k_idx, k_val, t_ptr, t_idx, t_v
         for i in range(nq):
             ku[i] = y[i] + tau * ku[i]
         _prox_blocks(ku, tau, kinds, block_lo, block_hi, group, radius, value, rho, phi,
-                     stored, law, q_new, scratch)  # fmt: skip
+                     stored, law, t_state, q_new, scratch)  # fmt: skip
         _stacked_adjoint(t_ptr, t_idx, t_val, t_base, block_lo, q_new, z_new)
         for i in range(nq):
             prod[i] = (y[i] - q_new[i]) * (q_new[i] - q[i])
@@ -274,6 +276,7 @@ class CompiledInnerLoop:
         self.phi = np.zeros(nq)
         self.stored = np.zeros(2)
         self.law = np.zeros(PK.LAW_PARAMETERS)
+        self.t_state = np.zeros(1)  # the stored block's warm starts (its functional's own array)
         for b, (desc, a, c) in enumerate(zip(functionals, lo[:-1], lo[1:], strict=True)):
             kind = _KINDS[desc[0]]
             self.kinds[b] = kind
@@ -285,7 +288,8 @@ class CompiledInnerLoop:
                 self.radius[a:c] = desc[1]
                 self.value[a:c] = desc[2]
             else:
-                law, rho, phi, area, alpha = desc[1:]
+                law, rho, phi, area, alpha, t_state = desc[1:]
+                self.t_state = t_state
                 self.law[:] = law
                 self.rho[a:c] = rho
                 self.phi[a:c] = phi
@@ -303,7 +307,7 @@ class CompiledInnerLoop:
             int(count), float(t), float(tau), self.m, self.w, self.k_ptr, self.k_idx,
             self.k_val, self.t_ptr, self.t_idx, self.t_val, self.t_base, self.kinds,
             self.block_lo, self.block_hi, self.group, self.radius, self.value, self.rho,
-            self.phi, self.stored, self.law, q, q_old, z, z_old,
+            self.phi, self.stored, self.law, self.t_state, q, q_old, z, z_old,
         )  # fmt: skip
         return (
             q.reshape(shape_q),

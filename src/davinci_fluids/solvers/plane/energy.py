@@ -53,7 +53,8 @@ class StoredEnergy(Functional):
     - ``G*(Q) = ⟨Q + Aφ, ρ⟩ + Σ A [W(ρ) + W*(p)]``, finite for every Q (W is finite only on
       [0, ρ_c]);
     - ``prox_{σG*}(Y) = Y − σ(ρ − r)``, with ``r`` the root of ``h(r) + (σ/A) r =
-      (σρ − Y)/A − φ`` (monotone; ``r ∈ [0, ρ_c)``);
+      (σρ − Y)/A − φ`` (monotone; ``r ∈ [0, ρ_c)``), solved per cell by Newton's method from
+      the cell's previous root (``EquationOfState.solve_shifted_from``);
     - Fenchel–Young: ``G(y) + G*(Q) − ⟨y, Q⟩ = Σ A [W(r) + W*(p) − r p] ≥ 0``, a sum of
       non-negative terms (0 where p = h(r), i.e. where Q is the pressure dual of y).
     """
@@ -69,6 +70,9 @@ class StoredEnergy(Functional):
         self.scale = float(scale)
         with np.errstate(divide="ignore", invalid="ignore"):
             self.w0 = eos.energy_density(self.rho)
+        # the new density's t = ln(r/(ρ_c − r)) of the last proximal step per cell: the next
+        # one starts its Newton iteration there (NaN: not yet, a cold start)
+        self.t_state = np.full(self.rho.size, np.nan)
 
     # y is the scaled argument α·Δt·D v; Y = α Q'
     def _value(self, y: np.ndarray) -> np.ndarray:
@@ -103,20 +107,23 @@ class StoredEnergy(Functional):
         Y = np.asarray(y, dtype=np.float64).ravel() * a
         sigma = tau * a * a
         z = (sigma * self.rho - Y) / self.area - self.phi
-        r = self.eos.solve_shifted(z, sigma / self.area)
+        # consecutive dual iterates are close: each cell starts from its previous answer
+        r, t = self.eos.solve_shifted_from(z, sigma / self.area, self.t_state)
+        self.t_state[:] = t
         Q = Y - sigma * (self.rho - r)
         return (Q / a).reshape(np.shape(y))
 
     def compiled_block(self, shape: tuple[int, ...]) -> tuple | None:
-        """``("stored", law, ρ, φ, A, α)`` for the compiled dual loop
+        """``("stored", law, ρ, φ, A, α, t_state)`` for the compiled dual loop
         (:mod:`davinci_fluids.solvers.plane._dual_kernel`); None for a law with no compiled
-        twin (an ``expression`` law)."""
+        twin (an ``expression`` law).  ``t_state`` is this object's own warm-start array: the
+        compiled loop reads and updates it as :meth:`proxdual` does."""
         from davinci_fluids.model._pressure_kernel import law_parameters
 
         law = law_parameters(self.eos)
         if law is None or int(np.prod(shape)) != self.rho.size:
             return None
-        return "stored", law, self.rho, self.phi, self.area, self.scale
+        return "stored", law, self.rho, self.phi, self.area, self.scale, self.t_state
 
     def fenchel_young(self, y, q):
         a = self.scale
