@@ -1,0 +1,47 @@
+"""Study 6: the cost of a plane step after the first, the benchmark's flow run for longer.
+
+The flow and settings of ``benchmarks/bench_plane.py`` (periodic box, log law LOG_P1,
+strain_rate, friction 0.3, tolerance 1e-6, the bump BUMP, dt = 0.9·0.4·h/1.5: one CFL
+substep per loop step), compiled dual loop, ``steps`` loop steps at ``n``²; prints the
+iterations and the seconds of every loop step.  The two-step benchmark is dominated by the
+cold first step; the later ones start from the previous step's dual.
+
+Usage (from the repository root, dev venv)::
+
+    python benchmarks/plane_studies/long_run.py 256 6
+"""
+
+import sys
+import time
+
+from common import plane_solver, run_plane
+
+import davinci_fluids.solvers.plane.solver as plane_solver_mod
+
+_F = "exp(-20*((x-0.5)**2+(y-0.5)**2))"
+BUMP = [f"0.5*{_F}", _F]
+
+n, steps = int(sys.argv[1]), int(sys.argv[2])
+times: list[float] = []
+step = plane_solver_mod.PlaneSolver.step
+
+
+def timed(self, *args, **kwargs):
+    t0 = time.perf_counter()
+    try:
+        return step(self, *args, **kwargs)
+    finally:
+        times.append(time.perf_counter() - t0)
+
+
+plane_solver_mod.PlaneSolver.step = timed
+warm = plane_solver((8, 8), friction=0.3, tolerance=1e-6)  # imports and numba's cache
+run_plane(warm, BUMP, t_end=0.01, dt=0.01)
+times.clear()
+solver = plane_solver((n, n), friction=0.3, tolerance=1e-6)
+dt = 0.9 * 0.4 / n / 1.5
+t0 = time.perf_counter()
+ds = run_plane(solver, BUMP, t_end=steps * dt, dt=dt, snapshots=2)
+print(f"{n}², {steps} steps: wall {time.perf_counter() - t0:.1f} s")
+print("iterations per step", ds.step_iterations.values.tolist())
+print("s per step", [round(x, 2) for x in times])
