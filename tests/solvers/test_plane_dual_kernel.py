@@ -16,7 +16,12 @@ from davinci_fluids.prox.operators import (
     Stacked,
     WallTerm,
 )
-from davinci_fluids.prox.primal_dual import _fista_iterations, _Problem, solve_certified
+from davinci_fluids.prox.primal_dual import (
+    _fista_iterations,
+    _gram_bound,
+    _Problem,
+    solve_certified,
+)
 from davinci_fluids.solvers.plane._dual_kernel import compile_inner_loop, pairwise_sum
 from davinci_fluids.solvers.plane.energy import StoredEnergy
 from davinci_fluids.solvers.plane.mac import SparseOperator
@@ -119,3 +124,18 @@ def test_unsupported_parts_fall_back_to_python():
     assert compile_inner_loop(1.0, np.zeros((5, 6)), fd, GroupNorm(0.1, (0,))) is None
     vec_wall = WallTerm(np.ones(5), np.zeros((5, 2)), group_axes=(1,))
     assert vec_wall.compiled_block((5, 2)) is None
+
+
+@pytest.mark.parametrize("seed", [0, 3, 8])
+def test_the_gram_bound_is_a_tight_upper_bound_of_the_dual_lipschitz_constant(seed):
+    """Gershgorin's bound of M^{-1/2}KᵀK M^{-1/2}: above its largest eigenvalue (the dual
+    gradient's Lipschitz constant, computed densely), never above the Schur bound the solver
+    used before, and it is what _Problem steps with."""
+    mass, data, ops, fns = random_problem(seed)
+    prob = _problem(mass, data, ops, fns)
+    A = np.vstack([op.matrix.toarray() for op in ops]) / np.sqrt(mass)
+    lam = float(np.linalg.eigvalsh(A.T @ A).max())
+    schur = prob.knorm**2 / prob.m_min
+    assert lam <= prob.lipschitz * (1 + 1e-12)
+    assert prob.lipschitz <= schur
+    assert prob.lipschitz == pytest.approx(_gram_bound(prob.K, mass))
