@@ -9,8 +9,10 @@ with closed forms, ``"power"`` and ``"log"``, to be called from compiled loops
 (:mod:`davinci_fluids.solvers.plane._dual_kernel`).  An ``"expression"`` law (tabulated splines) has
 no compiled twin: its callers use the NumPy path.
 
-The readable twins are :meth:`EquationOfState.solve_shifted`, ``_newton``, ``_invert``,
-``_enthalpy_t`` and ``_density_of_t`` of :mod:`.pressure`: the same formulas in the same
+The readable twins are :meth:`EquationOfState.solve_shifted` and
+:meth:`EquationOfState.solve_shifted_from` (the warm-started solve the plane's loop calls),
+``_newton``, ``_invert``, ``_enthalpy_t`` and ``_density_of_t`` of :mod:`.pressure`: the same
+formulas in the same
 order, with the same safeguarded Newton iteration (Numerical Recipes' ``rtsafe`` rule) and the
 same stopping test, so the two agree to the last few ulps (``tests/model/test_pressure_kernel.py``
 holds them equal on random inputs).

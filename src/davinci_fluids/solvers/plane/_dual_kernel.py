@@ -7,15 +7,15 @@ updates.  For the plane's implicit step (docs/plane.md) the Python loop paid abo
 NumPy calls per iteration on arrays of up to 9 × the number of nodes, and the pressure's
 per-cell Newton solve in NumPy; this module runs the same iterations in one compiled call.
 
-What it supports (:func:`compile_inner_loop` returns None otherwise, and the solver keeps its
-Python loop): ``K`` a :class:`~davinci_fluids.prox.operators.Stacked` stack (or a single one)
-of operators that expose a CSR matrix (``csr_blocks``), and ``g`` a
-:class:`~davinci_fluids.prox.operators.SeparableSum` (or a single functional) whose blocks
-describe themselves by ``compiled_block``:
-
 It lives with the plane, not in :mod:`davinci_fluids.prox`, because its stored-energy block
 calls the equation of state's compiled twin (:mod:`davinci_fluids.model._pressure_kernel`),
 and the prox layer sits below the physics.
+
+What it supports (:func:`compile_inner_loop` returns None otherwise, and the solver keeps its
+Python loop): ``K`` a :class:`~davinci_fluids.prox.operators.Stacked` stack (or a single one)
+of operators that expose a CSR matrix (``csr_matrix``), and ``g`` a
+:class:`~davinci_fluids.prox.operators.SeparableSum` (or a single functional) whose blocks
+describe themselves by ``compiled_block``:
 
 - ``BALL``: a :class:`~davinci_fluids.prox.operators.GroupNorm` over contiguous trailing
   axes: ``prox_{τg*}`` is the projection of each group onto the ball of its weight;
@@ -23,7 +23,8 @@ and the prox layer sits below the physics.
   the projection of ``y − τV`` onto ``[−c, c]``;
 - ``STORED``: the plane's stored energy (:class:`~davinci_fluids.solvers.plane.energy.StoredEnergy`)
   with a closed-form law: the per-cell shifted equation of
-  :func:`davinci_fluids.model._pressure_kernel.solve_shifted`.
+  :func:`davinci_fluids.model._pressure_kernel.solve_shifted_from`, warm-started from the
+  functional's own ``t_state``, which the loop reads and updates as the twin does.
 
 The readable twin is the Python loop of ``primal_dual._fista_iterations`` with the blocks'
 own ``proxdual`` methods.  The compiled loop does the same floating-point operations in the
