@@ -200,17 +200,12 @@ def solve_shifted(z: float, k: float, law: np.ndarray) -> float:
 def solve_shifted_from(z: float, k: float, start: float, law: np.ndarray) -> tuple[float, float]:
     """``EquationOfState.solve_shifted_from`` for one element: ``(ρ, t)``, warm-started
     from the previous ``t`` unless ``start`` is NaN (or k is not positive)."""
-    if math.isnan(start) or not k > 0:
+    # the cold solve also takes the ends it already handles (z <= h(0+), +∞, NaN)
+    if math.isnan(start) or not k > 0 or not (z > law[7] and z < math.inf):
         rho = solve_shifted(z, k, law)
         rc = law[2]
         t = math.log(rho / (rc - rho)) if rho > 0 else (-math.inf if rho == 0 else math.nan)
         return rho, t
-    if math.isnan(z):
-        return math.nan, math.nan
-    if z <= law[7]:
-        return 0.0, -math.inf
-    if z == math.inf:
-        return law[6], law[5]
     t = _newton(z, k, _clip(start, law), law[4], law[5], law, _ONE_EXP)
     return density_of_t(t, law), t
 

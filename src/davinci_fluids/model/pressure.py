@@ -404,18 +404,14 @@ class EquationOfState:
         z, k, start = z.ravel(), k.ravel(), start.ravel()
         rho = np.full(z.shape, np.nan)
         t = np.full(z.shape, np.nan)
-        cold = np.isnan(start) | ~(k > 0)
+        # the cold solve also takes the ends it already handles: ρ = 0 (t = −∞) where
+        # z <= h(0+), the last float below ρ_c at z = +∞, NaN at NaN
+        todo = ~np.isnan(start) & (k > 0) & (z > self._h0) & np.isfinite(z)
+        cold = ~todo
         if cold.any():
             rho[cold] = self.solve_shifted(z[cold], k[cold])
             with _quiet():
                 t[cold] = self._t_of_density(rho[cold])
-        warm = ~cold
-        rho[warm & (z <= self._h0)] = 0.0
-        t[warm & (z <= self._h0)] = -np.inf
-        top = warm & np.isposinf(z)
-        rho[top] = self._rho_top  # type: ignore[attr-defined]
-        t[top] = self._t_high  # type: ignore[attr-defined]
-        todo = warm & (z > self._h0) & np.isfinite(z)
         if todo.any():
             rc = self.max_density
             zs, ks = z[todo], k[todo]

@@ -720,8 +720,7 @@ class GroupNorm(Functional):
     def compiled_block(self, shape: tuple[int, ...]) -> tuple | None:
         """This functional on a block of ``shape`` as the compiled dual loop takes it
         (:mod:`davinci_fluids.solvers.plane._dual_kernel`): ``("ball", group size, weights per
-        group)``,
-        or None unless the groups are contiguous trailing axes."""
+        group)``, or None unless the groups are contiguous trailing axes."""
         ndim = len(shape)
         axes = tuple(sorted(a % ndim for a in self.group_axes)) if ndim else ()
         if axes != tuple(range(ndim - len(axes), ndim)):

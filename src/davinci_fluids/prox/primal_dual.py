@@ -532,7 +532,6 @@ def _iterate(prob: _Problem, q0: np.ndarray | None, tol: float, atol: float, max
     Python loop.
     """
     g, K = prob.g, prob.K
-
     q = np.zeros(K.range_shape) if q0 is None else g.project(q0)
     z = K.adjoint(q)
     q_old, z_old = q, z

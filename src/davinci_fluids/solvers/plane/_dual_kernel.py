@@ -13,7 +13,8 @@ and the prox layer sits below the physics.
 
 What it supports (:func:`compile_inner_loop` returns None otherwise, and the solver keeps its
 Python loop): ``K`` a :class:`~davinci_fluids.prox.operators.Stacked` stack (or a single one)
-of operators that expose a CSR matrix (``csr_matrix``), and ``g`` a
+of operators that expose a CSR matrix and the transpose their ``adjoint`` uses
+(``csr_matrix``, ``csr_transpose``), and ``g`` a
 :class:`~davinci_fluids.prox.operators.SeparableSum` (or a single functional) whose blocks
 describe themselves by ``compiled_block``:
 
@@ -245,7 +246,7 @@ class CompiledInnerLoop:
     """The packed arrays of one problem and a call that runs ``count`` iterations of its
     compiled FISTA loop (:func:`fista_iterations`); built by :func:`compile_inner_loop`."""
 
-    def __init__(self, mass, data, blocks, functionals, shapes):
+    def __init__(self, mass, data, blocks, transposes, functionals, shapes):
         nu = int(np.asarray(data).size)
         self.m = np.ascontiguousarray(
             np.broadcast_to(mass, np.shape(data)), dtype=np.float64
@@ -260,7 +261,6 @@ class CompiledInnerLoop:
         self.k_ptr = k.indptr.astype(index)
         self.k_idx = k.indices.astype(index)
         self.k_val = k.data.astype(np.float64)
-        transposes = [b.T.tocsr() for b in blocks]
         self.t_ptr = np.stack([tb.indptr.astype(index) for tb in transposes])
         self.t_base = np.concatenate([[0], np.cumsum([tb.nnz for tb in transposes])[:-1]]).astype(
             np.int64
@@ -329,21 +329,24 @@ def compile_inner_loop(mass, data, K, g) -> CompiledInnerLoop | None:
     functionals = g.functionals if isinstance(g, SeparableSum) else [g]
     if len(operators) != len(functionals):
         return None
-    blocks, descs, shapes = [], [], []
+    blocks, transposes, descs, shapes = [], [], [], []
     for op, fn in zip(operators, functionals, strict=True):
         matrix = getattr(op, "csr_matrix", None)
+        # the transpose the operator's own adjoint uses: the same row sums as the twin's
+        transpose = getattr(op, "csr_transpose", None)
         describe = getattr(fn, "compiled_block", None)
-        if matrix is None or describe is None:
+        if matrix is None or transpose is None or describe is None:
             return None
         desc = describe(tuple(op.range_shape))
         if desc is None:
             return None
         blocks.append(matrix)
+        transposes.append(transpose)
         descs.append(desc)
         shapes.append(tuple(op.range_shape))
     if int(np.asarray(data).size) != blocks[0].shape[1]:
         return None
-    return CompiledInnerLoop(mass, data, blocks, descs, shapes)
+    return CompiledInnerLoop(mass, data, blocks, transposes, descs, shapes)
 
 
 __all__ = ["BALL", "STORED", "WALL", "CompiledInnerLoop", "compile_inner_loop",

@@ -405,6 +405,12 @@ class SparseOperator(LinearOperator):
         """The matrix, for the certified solver's compiled loop (``_dual_kernel``)."""
         return self.matrix
 
+    @property
+    def csr_transpose(self) -> sp.csr_matrix:
+        """The transposed matrix that :meth:`adjoint` multiplies by, for the compiled loop:
+        its ``Kᵀ`` products then sum each row in the same order as the Python loop's."""
+        return self.matrix_t
+
     def apply_abs(self, u):
         return (self.abs_matrix @ np.abs(np.ravel(u))).reshape(self.range_shape)
 
