@@ -1,19 +1,26 @@
 """Study 2: Galilean invariance. Periodic [0,1]^2, BUMP, friction 0.3, strain_rate, LOG_P1,
-tol 1e-6; run A: BUMP; run B: BUMP + (V, 0), V = 0.5; t_end = 0.125 -> shift N/16 cells.
-Loop dt = t_end / (N/2) (the solver substeps by the advective CFL 0.4)."""
+tol 1e-6 (--tolerance), transport order 2 (--order); run A: BUMP; run B: BUMP + (V, 0),
+V = 0.5; t_end = 0.125 -> shift N/16 cells. Loop dt = t_end / (N/2) (the solver substeps by
+the advective CFL 0.4). Usage: galilean.py 16 32 64 [--tolerance 1e-8] [--order 1]."""
 
-import sys
+import argparse
 import time
 
 import numpy as np
 from common import galilean_pair
 
 V, T = 0.5, 0.125
+parser = argparse.ArgumentParser(description=__doc__)
+parser.add_argument("cells", type=int, nargs="*", default=[16, 32])
+parser.add_argument("--tolerance", type=float, default=1e-6)
+parser.add_argument("--order", type=int, default=2, choices=(1, 2))
+args = parser.parse_args()
+print(f"tolerance {args.tolerance:g}, order {args.order}")
 out = []
-for n in [int(a) for a in sys.argv[1:]] or [16, 32]:
+for n in args.cells:
     dt = T / (n // 2)
     t0 = time.perf_counter()
-    a, b, s = galilean_pair(n, V, T)
+    a, b, s = galilean_pair(n, V, T, args.tolerance, args.order)
     assert abs(float(a.time[-1]) - T) < 1e-12 and abs(float(b.time[-1]) - T) < 1e-12
     res = dict(
         n=n,

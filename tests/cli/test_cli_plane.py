@@ -212,6 +212,7 @@ BAD = {
     "initial velocity bad name": (('velocity = ["0", "0"]', 'velocity = ["0", "r"]'), "initial.velocity[1]"),
     "fronts": (("dt = 0.01", 'dt = 0.01\nmethod = "fronts"'), "run.method"),
     "cfl above one half": (("dt = 0.01", "dt = 0.01\ncfl = 0.8"), "run.cfl"),
+    "transport order three": (("dt = 0.01", "dt = 0.01\norder = 3"), "run.order"),
     "a channel key": (("density = 1.0", "density = 1.0\nnormal_stress = 1.0"), "material.normal_stress"),
     "a duct key": (("cells = [8, 8]", "cells = [8, 8]\nshape = 'disk'"), "geometry.shape"),
 }  # fmt: skip
@@ -297,6 +298,7 @@ def test_a_full_plane_config_round_trips_and_keeps_its_defaults():
     assert defaults.forcing.gravity == (0.0, 0.0) and defaults.forcing.body_force is None
     assert defaults.initial.resolved() == ["0", "0"]
     assert (defaults.run.cfl, defaults.run.tolerance, defaults.run.method) == (0.4, 1e-6, "grid")
+    assert defaults.run.order == 2
     assert parse_config(tomllib.loads(config_to_toml(defaults))) == defaults
 
 

@@ -267,9 +267,11 @@ def test_plugs_accelerate_as_their_boundary_forces_say():
     predicted = 0.5 * (ay[1:] + ay[:-1])
     error = np.abs(measured / predicted - 1)
     # the cells that join a growing plug carry velocities a cell's difference away from its
-    # own, which moves its mean velocity too: the two agree better as the plug grows (12 % at
-    # a few cells, 2 % by t = 0.03 at 20²; docs/plane.md, "Plugs")
-    assert error[-1] < 0.05 and error[-2] < 0.06
+    # own, and the transport carries momentum through its edge: both move its mean velocity
+    # and neither is a force, so the two agree better as the plug grows back (16 % at 34
+    # cells, 9 % as it regrows from 7 to 18 cells, 6 % at 22 cells by t = 0.03 at 20² with
+    # the second-order transport; 4 % with upwind momentum transport; docs/plane.md, "Plugs")
+    assert error[-1] < 0.07
     assert error[-1] < error[1]
 
 

@@ -48,7 +48,9 @@ def _shifted_error(cells):
 
 def test_galilean_invariance_to_grid_accuracy():
     """The error of the carried flow shrinks under refinement at 16² and 32² (first order is
-    expected: upwind momentum transport and implicit Euler with Δt ∝ h)."""
+    expected: the density's defect dominates, from implicit Euler with Δt ∝ h and the
+    minmod-limited mass flux; the second-order momentum transport leaves the velocities'
+    defect 3.6–14× smaller at 16²–64², docs/plane.md)."""
     e16, e32 = _shifted_error(16), _shifted_error(32)
     assert e32 < e16
     order = np.log2(e16 / e32)

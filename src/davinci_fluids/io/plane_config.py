@@ -52,6 +52,7 @@ model objects' own and are checked when the run is built.  The defaults:
     cfl = 0.4                     # advective Courant number, in (0, 0.5]
     tolerance = 1e-6              # certified relative duality gap of every implicit solve
     max_iter = 20000              # iterations per implicit solve
+    order = 2                     # transport of mass and momentum: 2 (second order) or 1 (upwind)
     snapshots = 11
     checkpoint_every = 500
     method = "grid"               # the only one
@@ -320,8 +321,8 @@ class PlaneInitialConfig(_Strict):
 
 
 class PlaneRunConfig(RunConfig):
-    """``[run]`` of a plane: the time loop's keys and the stepper's ``cfl``, ``tolerance``
-    and ``max_iter`` (with their defaults here); ``method`` is ``"grid"`` only."""
+    """``[run]`` of a plane: the time loop's keys and the stepper's ``cfl``, ``tolerance``,
+    ``max_iter`` and ``order`` (with their defaults here); ``method`` is ``"grid"`` only."""
 
     t_end: float = Field(0.1, gt=0, allow_inf_nan=False, description="[s]")
     dt: float = Field(
@@ -336,6 +337,10 @@ class PlaneRunConfig(RunConfig):
         description="certified relative duality gap of every implicit solve, in [1e-14, 1)",
     )  # fmt: skip
     max_iter: int = Field(20_000, ge=1, description="iterations per implicit solve")
+    order: Literal[1, 2] = Field(
+        2,
+        description="order of the transport of mass and momentum: 2 (second order, limited) or 1 (upwind)",
+    )
 
     @field_validator("method", mode="before")
     @classmethod

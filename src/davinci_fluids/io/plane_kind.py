@@ -109,7 +109,7 @@ def build_plane(config: PlaneConfig) -> Built:
     X, Y = np.meshgrid(grid.centers(0), grid.centers(1), indexing="ij")
     material.density_at(X, Y)
     stepper = PlaneSolver(material, forcing, walls, grid, cfl=run.cfl,
-                          tolerance=run.tolerance, max_iter=run.max_iter)  # fmt: skip
+                          tolerance=run.tolerance, max_iter=run.max_iter, order=run.order)  # fmt: skip
     # the body force where the stepper evaluates it (the x- and y-faces, the box's edges
     # included) and at the cell centres, at both ends of the run
     for points in ((X, Y), stepper.face_x, stepper.face_y):

@@ -50,6 +50,8 @@ STEP_LOG = {
     "step_substeps": ("substeps", "1", "CFL substeps of the step"),
     "step_smallest_substep": ("smallest_substep", "s", "smallest substep of the step"),
     "step_outer_failures": ("outer_failures", "1", "substeps whose paper iteration did not converge"),
+    "step_transport_order_factor": ("transport_order_factor", "1",
+                                    "smallest energy-guard factor of the second-order momentum transport over the step (1: second order kept; 0: upwind)"),
 }  # fmt: skip
 #: the plug table's columns: name -> (units, long name), in the Dataset's order
 PLANE_PLUG_COLUMNS = {

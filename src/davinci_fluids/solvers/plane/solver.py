@@ -92,7 +92,8 @@ class PlaneSolver:
     max_iter
         Dual iterations per solve.
     order
-        1 or 2: reconstruction order of the mass flux's face density.
+        1 or 2: order of the transport, of mass (the mass flux's face density) and of
+        momentum (:func:`~davinci_fluids.solvers.plane.transport.advect_momentum`).
     max_retries
         Halvings of a substep before the run stops.
     """
@@ -270,7 +271,7 @@ class PlaneSolver:
         gaps, gap_abs, iters, residuals, polished = [], 0.0, 0, [], []
         faces_x = np.zeros((3, self.layout.nfx, self.layout.ny))
         faces_y = np.zeros((3, self.layout.nx, self.layout.nfy))
-        done, substeps, smallest, failures = 0.0, 0, np.inf, 0
+        done, substeps, smallest, failures, order_factor = 0.0, 0, np.inf, 0, 1.0
         last = None
         before = self._energies(rho, u, w)
         while done < dt:
@@ -291,10 +292,12 @@ class PlaneSolver:
                     f"the substep from t = {t + done:.6g} failed {self.max_retries + 1} times down "
                     f"to dt = {h * 2:.3g}: {why}"
                 )
-            un, wn, wall_transport = advect_momentum(
+            moved = advect_momentum(
                 self.layout, res.u, res.w, rho, res.density, *res.face_flux_density, h,
-                self.density_floor,
+                self.density_floor, self.order,
             )  # fmt: skip
+            un, wn, wall_transport = moved.u, moved.w, moved.wall_impulse
+            order_factor = min(order_factor, moved.order_factor)
             after = self._energies(res.density, un, wn)
             # energy identity of the substep (docs/plane.md, "Budgets")
             body_work = 0.0
@@ -346,6 +349,8 @@ class PlaneSolver:
         terms["smallest_substep"] = Term(float(smallest), "total", "s", "smallest substep")
         terms["outer_failures"] = Term(float(failures), "total", "1",
                                        "substeps whose paper-closure iteration did not converge")  # fmt: skip
+        terms["transport_order_factor"] = Term(order_factor, "total", "1",
+                                               "smallest energy-guard factor of the momentum transport")  # fmt: skip
         terms["rigid_links_x"], terms["rigid_links_y"] = (
             Term(a, "faces", "1", "cell links that move rigidly") for a in self.rigid_links(last)
         )
@@ -440,7 +445,7 @@ class PlaneSolver:
             "material": self.material.to_config(),
             "forcing": self.forcing.to_config(),
             "walls": self.walls.to_config(),
-            "run": {"cfl": self.cfl, "tolerance": self.tolerance},
+            "run": {"cfl": self.cfl, "tolerance": self.tolerance, "order": self.order},
         }  # fmt: skip
 
 
