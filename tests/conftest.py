@@ -1,3 +1,4 @@
+import os
 import sys
 from pathlib import Path
 
@@ -5,6 +6,14 @@ import pytest
 
 # brute-force references live beside the tests
 sys.path.insert(0, str(Path(__file__).parent))
+
+if os.environ.get("PYTEST_XDIST_WORKER"):
+    import numba
+
+    # the xdist workers already fill the cores: one thread each for the compiled loops that
+    # run over numba's threads (solvers/plane/_dual_kernel.py), or their threads would spin
+    # against each other; tests that compare thread counts set their own
+    numba.set_num_threads(1)
 
 
 def pytest_addoption(parser):

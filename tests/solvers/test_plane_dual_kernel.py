@@ -2,6 +2,7 @@
 
 import math
 
+import numba
 import numpy as np
 import pytest
 import scipy.sparse as sp
@@ -86,6 +87,29 @@ def test_compiled_iterations_equal_the_python_twin(law, seed, count):
     assert nb[4] == pytest.approx(py[4], rel=1e-12)  # the momentum parameter t
     for a, b in zip(nb[:4], py[:4], strict=True):
         np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12 * float(np.max(np.abs(b))))
+
+
+@pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2, reason="numba has one thread here")
+def test_compiled_iterations_do_not_depend_on_the_threads():
+    """The parallel loops compute each entry on one thread with a serial loop's operations:
+    one thread and two give the same iterates, bit for bit."""
+    results = []
+    before = numba.get_num_threads()
+    try:
+        for threads in (1, 2):
+            # a fresh problem each time: the stored energy's warm starts change as it runs
+            prob = _problem(*random_problem(11, "log"))
+            rng = np.random.default_rng(12)
+            q = prob.g.project(rng.normal(size=prob.K.range_shape) * 0.1)
+            z = prob.K.adjoint(q)
+            numba.set_num_threads(threads)
+            inner = compile_inner_loop(prob.m, prob.w, prob.K, prob.g)
+            results.append(inner(60, 1.0, 1.0 / prob.lipschitz, q, q, z, z))
+    finally:
+        numba.set_num_threads(before)
+    for a, b in zip(results[0][:5], results[1][:5], strict=True):
+        assert np.array_equal(a, b)
+    assert results[0][5] == results[1][5]
 
 
 @pytest.mark.parametrize("law", ["log", "power"])

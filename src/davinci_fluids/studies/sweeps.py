@@ -215,6 +215,7 @@ def run_member(config_path: str, overrides: list[str], out: str) -> dict[str, An
     """Run (or resume) one member exactly as ``davinci run CONFIG --set ... --out OUT`` does;
     returns its record (status, error, seconds, fits).  Never raises for the member's own
     failure: a bad value, a failed run or an internal error is the record's ``error``."""
+    import numba
     import numpy as np
 
     from davinci_fluids import runs
@@ -224,6 +225,10 @@ def run_member(config_path: str, overrides: list[str], out: str) -> dict[str, An
     started = time.perf_counter()
     out_dir = Path(out)
     record: dict[str, Any] = {"status": "failed", "error": "", "fits": [], "arrest": {}}
+    # the members share the machine's cores: one compiled-loop thread each (the plane's dual
+    # loop runs over numba's threads, solvers/plane/_dual_kernel.py)
+    threads = numba.get_num_threads()
+    numba.set_num_threads(1)
     try:
         resume = (out_dir / CHECKPOINT_NAME).exists()
         # the arguments of: davinci run CONFIG --set ... --out OUT --quiet --overwrite
@@ -258,6 +263,8 @@ def run_member(config_path: str, overrides: list[str], out: str) -> dict[str, An
         record["error"] = f"bad value: {exc}"
     except Exception as exc:  # noqa: BLE001 - a member's failure is its record, not the sweep's
         record["error"] = f"{type(exc).__name__}: {exc}"
+    finally:
+        numba.set_num_threads(threads)
     record["error"] = runs.one_line(record["error"])
     record["seconds"] = time.perf_counter() - started
     return record

@@ -34,6 +34,14 @@ order, as :class:`Stacked` does, and the sums that NumPy reduces pairwise (a gro
 norm, the restart test's inner product) are reduced by NumPy's pairwise rule
 (:func:`pairwise_sum`), so the iterates are equal to the twin's bit for bit
 (``tests/solvers/test_plane_dual_kernel.py``, on random problems of every block kind).
+
+The loop is compiled with ``parallel=True``: the products, the proximal maps and the vector
+updates run over numba's threads (``numba.prange``), each entry computed by one thread with
+the same operations as in a serial loop, so the iterates do not depend on the number of
+threads (tested with 1 and 2).  Only the restart test's inner product stays serial: its
+pairwise order is the twin's.  The threads are numba's: all cores unless
+``NUMBA_NUM_THREADS`` or ``numba.set_num_threads`` says otherwise (a parameter sweep's
+workers use one each, :mod:`davinci_fluids.studies.sweeps`).
 """
 
 from __future__ import annotations
@@ -50,6 +58,8 @@ from davinci_fluids.model import _pressure_kernel as PK
 STORED, BALL, WALL = 1, 2, 3
 _KINDS = {"stored": STORED, "ball": BALL, "wall": WALL}
 _JIT = {"cache": True, "nogil": True, "error_model": "numpy"}
+#: the loops whose entries are independent run over numba's threads (module docstring)
+_PJIT = {**_JIT, "parallel": True}
 #: NumPy's pairwise summation block (``PW_BLOCKSIZE`` of its ``loops_utils.h``)
 _PW_BLOCK = 128
 
@@ -124,23 +134,23 @@ def pairwise_sum(a: np.ndarray, lo: int, n: int) -> float:
     return values[0]
 
 
-@numba.njit(**_JIT)
+@numba.njit(**_PJIT)
 def _csr_apply(indptr, indices, data, x, out):
     """``out = A x`` row by row, as SciPy's ``csr_matvec``."""
-    for i in range(indptr.size - 1):
+    for i in numba.prange(indptr.size - 1):
         s = 0.0
         for jj in range(indptr[i], indptr[i + 1]):
             s += data[jj] * x[indices[jj]]
         out[i] = s
 
 
-@numba.njit(**_JIT)
+@numba.njit(**_PJIT)
 def _stacked_adjoint(t_ptr, t_idx, t_val, t_base, block_lo, q, out):
     """``out = Σ_b K_bᵀ q_b``: each block's transpose product row by row, the blocks added in
     stack order (``Stacked.adjoint``).  ``t_ptr[b]`` is block b's transposed CSR row pointer
     into ``t_idx``/``t_val`` from ``t_base[b]``; its column indices are local to the block."""
     n = out.size
-    for j in range(n):
+    for j in numba.prange(n):
         acc = 0.0
         for b in range(t_ptr.shape[0]):
             s = 0.0
@@ -152,14 +162,16 @@ def _stacked_adjoint(t_ptr, t_idx, t_val, t_base, block_lo, q, out):
         out[j] = acc
 
 
-@numba.njit(**_JIT)
+@numba.njit(**_PJIT)
 def _prox_blocks(v, tau, kinds, block_lo, block_hi, group, radius, value, rho, phi,
                  stored, law, t_state, out, scratch):  # fmt: skip
     """``out = prox_{τ g*}(v)`` block by block (each block's ``proxdual``).
 
     ``radius``/``value`` are indexed like the dual (a ball's radius at the first entry of
     its group); ``rho``/``phi`` per entry of the stored block; ``stored = [area, α]``;
-    ``t_state`` the stored block's warm starts, read and updated (``StoredEnergy.t_state``).
+    ``t_state`` the stored block's warm starts, read and updated (``StoredEnergy.t_state``);
+    ``scratch`` a vector like ``v`` for the balls' squared entries (each group its own slice,
+    so that the groups can run on different threads).
     """
     for b in range(kinds.size):
         lo, hi = block_lo[b], block_hi[b]
@@ -167,7 +179,7 @@ def _prox_blocks(v, tau, kinds, block_lo, block_hi, group, radius, value, rho, p
         if kind == STORED:
             area, a = stored[0], stored[1]
             sigma = tau * a * a
-            for i in range(lo, hi):
+            for i in numba.prange(lo, hi):
                 Y = v[i] * a
                 z = (sigma * rho[i] - Y) / area - phi[i]
                 r, t = PK.solve_shifted_from(z, sigma / area, t_state[i - lo], law)
@@ -176,10 +188,11 @@ def _prox_blocks(v, tau, kinds, block_lo, block_hi, group, radius, value, rho, p
                 out[i] = Q / a
         elif kind == BALL:
             g = group[b]
-            for c in range(lo, hi, g):
+            for cg in numba.prange((hi - lo) // g):
+                c = lo + cg * g
                 for k in range(g):
-                    scratch[k] = v[c + k] * v[c + k]
-                n = pairwise_sum(scratch, 0, g)
+                    scratch[c + k] = v[c + k] * v[c + k]
+                n = pairwise_sum(scratch, c, g)
                 n = math.sqrt(n)
                 w = radius[c]
                 scale = w / (n if n > 0 else 1.0) if n > w else 1.0
@@ -194,7 +207,7 @@ def _prox_blocks(v, tau, kinds, block_lo, block_hi, group, radius, value, rho, p
                 out[i] = y * scale
 
 
-@numba.njit(**_JIT)
+@numba.njit(**_PJIT)
 def fista_iterations(count, t, tau, m, w, k_ptr, k_idx, k_val, t_ptr, t_idx, t_val, t_base,
                      kinds, block_lo, block_hi, group, radius, value, rho, phi, stored, law,
                      t_state, q, q_old, z, z_old):  # fmt: skip
@@ -209,29 +222,29 @@ def fista_iterations(count, t, tau, m, w, k_ptr, k_idx, k_val, t_ptr, t_idx, t_v
     q_new = np.empty(nq)
     z_new = np.empty(nu)
     prod = np.empty(nq)
-    scratch = np.empty(max(1, int(group.max())))
+    scratch = np.empty(nq)
     restarts = 0
     for _ in range(count):
         t_new = 0.5 * (1.0 + math.sqrt(1.0 + 4.0 * t * t))
         beta = (t - 1.0) / t_new
-        for j in range(nu):
+        for j in numba.prange(nu):
             zy[j] = z[j] + beta * (z[j] - z_old[j])
             u[j] = w[j] - zy[j] / m[j]
-        for i in range(nq):
+        for i in numba.prange(nq):
             y[i] = q[i] + beta * (q[i] - q_old[i])
         _csr_apply(k_ptr, k_idx, k_val, u, ku)
-        for i in range(nq):
+        for i in numba.prange(nq):
             ku[i] = y[i] + tau * ku[i]
         _prox_blocks(ku, tau, kinds, block_lo, block_hi, group, radius, value, rho, phi,
                      stored, law, t_state, q_new, scratch)  # fmt: skip
         _stacked_adjoint(t_ptr, t_idx, t_val, t_base, block_lo, q_new, z_new)
-        for i in range(nq):
+        for i in numba.prange(nq):
             prod[i] = (y[i] - q_new[i]) * (q_new[i] - q[i])
         restart = pairwise_sum(prod, 0, nq) > 0.0
-        for i in range(nq):
+        for i in numba.prange(nq):
             q_old[i] = q[i]
             q[i] = q_new[i]
-        for j in range(nu):
+        for j in numba.prange(nu):
             z_old[j] = z[j]
             z[j] = z_new[j]
         if restart:
