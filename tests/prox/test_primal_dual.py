@@ -397,3 +397,40 @@ def test_warm_start_and_list_form(wall_problem):
         solve_certified(mass, w[0], K, g)
     with pytest.raises(ValueError, match="tol"):
         solve_certified(mass, w, K, g, tol=0.0)
+
+
+# --------------------------------------------------------------------------- adaptive checks
+def test_next_check_follows_the_rate():
+    """A gap decaying as exp(−it/100): the spacing is half the predicted remainder, clipped to
+    [base, 8 base]; no history or no progress gives base."""
+    from davinci_fluids.prox.primal_dual import _next_check
+
+    its = list(range(0, 310, 10))
+    best = [float(np.exp(-i / 100)) for i in its]
+    for target, expect in ((np.exp(-3.2), 10), (np.exp(-3.5), 25), (np.exp(-5.0), 80),
+                           (np.exp(-20.0), 80)):  # fmt: skip
+        assert _next_check(its, best, target, 10) == expect
+    assert _next_check(its[:3], best[:3], np.exp(-5.0), 10) == 10  # under 50 iterations of history
+    assert _next_check(its, [1.0] * len(its), 0.1, 10) == 10  # no progress
+    assert _next_check(its, best, 2.0, 10) == 10  # already below the target
+
+
+@settings(max_examples=15, deadline=None, database=None)
+@given(st.integers(0, 2**32 - 1))
+def test_adaptive_checks_certify_the_same_tolerance(seed):
+    """Random problems solved with fixed and with adaptive checks: both certified to the same
+    tolerance, their answers within the distance the two certificates allow."""
+    rng = np.random.default_rng(seed)
+    n, m = int(rng.integers(3, 12)), int(rng.integers(3, 12))
+    ops = [MatrixOperator(rng.normal(size=(m, n))), MatrixOperator(np.eye(n))]
+    fns = [GroupNorm(rng.uniform(0, 1, m), group_axes=()),
+           WallTerm(rng.uniform(0, 1, n), rng.normal(size=n))]  # fmt: skip
+    mass = rng.uniform(0.3, 3.0, n)
+    w = rng.normal(size=n)
+    runs = [solve_certified(mass, w, ops, fns, tol=1e-9, adaptive_checks=a) for a in (False, True)]
+    for r in runs:
+        assert r.converged, r.message
+        gap, _, _ = duality_gap(mass, w, ops, fns, r.u, r.dual)
+        assert gap <= 1e-9 * max(abs(r.primal), abs(r.dual_value)) + certified_abs(r)
+    dist = np.sqrt(np.sum(mass * (runs[0].u - runs[1].u) ** 2))
+    assert dist <= sum(np.sqrt(2 * certified_abs(r)) for r in runs) + 1e-12

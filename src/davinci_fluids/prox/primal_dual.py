@@ -284,6 +284,7 @@ def solve_certified(
     polish: Callable[[np.ndarray], np.ndarray] | None = None,
     atol: float = 0.0,
     inner_loop: Callable | None = None,
+    adaptive_checks: bool = False,
 ) -> CertifiedResult:
     r"""Solve ``min_u ½‖u − w‖²_M + g(K u)`` by accelerated projected gradient on its dual,
     stopped on a certified relative duality gap.
@@ -342,6 +343,13 @@ def solve_certified(
         :func:`davinci_fluids.solvers.plane._dual_kernel.compile_inner_loop`, which repeats
         the Python loop's operations in order: the same iterates, answer and certificate, bit
         for bit.  The gap checks and the polish stay in Python either way.
+    adaptive_checks : bool
+        Space the gap checks by the observed convergence rate (:func:`_next_check`): between
+        ``check_every`` and ``_CHECK_SPREAD × check_every`` iterations, half the iterations
+        the rate of the best gap over the last ``_RATE_WINDOW`` iterations predicts to the
+        target.  The certificate is the same test at the checks that happen; the solve may run
+        past its first certifiable iterate by at most the last spacing.  The plane uses it:
+        there a check (with its polish attempt) costs about as much as ten iterations.
 
     Returns
     -------
@@ -456,7 +464,7 @@ def solve_certified(
         inner = None if inner_loop is None else inner_loop(prob.m, prob.w, prob.K, prob.g)
         run = _iterate(prob, q0 if q0 is None else _ldexp(q0, -e_dual), tol, atol_n, max_iter,
                        check_every, polish, ks, exact_zero=rescale and g.nonnegative,
-                       inner=inner)  # fmt: skip
+                       inner=inner, adaptive_checks=adaptive_checks)  # fmt: skip
         primal, dual_value, gap_abs = (float(_ldexp(x, e_energy)) for x in
                                        (run.ev.primal, run.ev.dual, run.ev.gap))  # fmt: skip
         u = _ldexp(run.u, ks)
@@ -520,16 +528,44 @@ def _fista_iterations(prob: _Problem, count: int, t: float, tau: float, q: np.nd
     return q, q_old, z, z_old, t, restarts
 
 
+#: adaptive checks: the largest spacing, in units of ``check_every``
+_CHECK_SPREAD = 8
+#: adaptive checks: the iterations over which the convergence rate is measured
+_RATE_WINDOW = 50
+
+
+def _next_check(hist_it: list[int], hist_best: list[float], target: float, base: int) -> int:
+    """Iterations to the next gap check: half of what the convergence rate of the best relative
+    gap over the last ``_RATE_WINDOW`` iterations predicts to reach ``target``, within
+    ``[base, _CHECK_SPREAD × base]``; ``base`` when there is no such history yet or no
+    progress over it (the checks then watch for stagnation as before).
+
+    With a steady rate the spacing halves as the target nears, so the overshoot past the first
+    certifiable iterate stays below about half the last spacing; a sudden speed-up (a polish
+    accepted, a restart) is caught at the next check at the latest.
+    """
+    now, best = hist_it[-1], hist_best[-1]
+    earlier = int(np.searchsorted(hist_it, now - _RATE_WINDOW, side="right")) - 1
+    if earlier < 0 or not (0.0 < target < best):
+        return base
+    drop = math.log(hist_best[earlier] / best)
+    if drop <= 0.0:
+        return base
+    remaining = math.log(best / target) * (now - hist_it[earlier]) / drop
+    return int(min(max(0.5 * remaining, base), _CHECK_SPREAD * base))
+
+
 def _iterate(prob: _Problem, q0: np.ndarray | None, tol: float, atol: float, max_iter: int,
              check_every: int, polish, ks: int, exact_zero: bool = False,
-             inner=None) -> _Run:  # fmt: skip
+             inner=None, adaptive_checks: bool = False) -> _Run:  # fmt: skip
     """FISTA with gradient restart on the dual of ``prob``, stopped on the certified gap.
 
     ``exact_zero``: ``g ≥ 0`` and the problem is normalised (data of order 1), so a computed
     ``P(u) = 0`` certifies ``u`` exactly (``0 ≤ min P ≤ P(u)``) rather than an underflow.
     ``inner``: the compiled twin of the iterations between two checks
     (:class:`~davinci_fluids.solvers.plane._dual_kernel.CompiledInnerLoop`), or None for the
-    Python loop.
+    Python loop.  ``adaptive_checks``: the spacing of :func:`_next_check` instead of a fixed
+    ``check_every``.
     """
     g, K = prob.g, prob.K
     q = np.zeros(K.range_shape) if q0 is None else g.project(q0)
@@ -541,6 +577,7 @@ def _iterate(prob: _Problem, q0: np.ndarray | None, tol: float, atol: float, max
     best = math.inf
     hist_it: list[int] = []
     hist_best: list[float] = []
+    spacing = check_every
     while True:
         u = prob.primal_of(z)
         ev = prob.evaluate(u, q, z)
@@ -606,7 +643,10 @@ def _iterate(prob: _Problem, q0: np.ndarray | None, tol: float, atol: float, max
                         f"not converged: the relative gap stagnates at {best:.3e} (no 10% decrease "
                         f"between iterations {it // 2} and {it}) above tol {tol:.1e}; {why}"),
                         restarts, polished)  # fmt: skip
-        count = min(check_every, max_iter - it)
+            if adaptive_checks:
+                spacing = _next_check(hist_it, hist_best, target / max(ev.scale, _TINY),
+                                      check_every)  # fmt: skip
+        count = min(spacing, max_iter - it)
         if inner is None:
             q, q_old, z, z_old, t, new_restarts = _fista_iterations(prob, count, t, tau, q,
                                                                     q_old, z, z_old)  # fmt: skip

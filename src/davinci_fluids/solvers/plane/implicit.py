@@ -267,7 +267,8 @@ def implicit_step(
             e_ref += v_ref * float(np.sum(Wcoef))
         result = solve_certified(mass, data, ops, fns_k, tol=tol, max_iter=max_iter, dual0=q0,
                                  rescale=False, atol=tol * e_ref, polish=polish,
-                                 inner_loop=compile_inner_loop if compiled else None)  # fmt: skip
+                                 inner_loop=compile_inner_loop if compiled else None,
+                                 adaptive_checks=True)  # fmt: skip
         return result, e_ref
 
     # candidates whose near-rigid regions are made exactly rigid (kept only if certified
