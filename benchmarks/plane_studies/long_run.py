@@ -14,12 +14,9 @@ Usage (from the repository root, dev venv)::
 import sys
 import time
 
-from common import plane_solver, run_plane
+from common import BUMP, plane_solver, run_plane
 
 import davinci_fluids.solvers.plane.solver as plane_solver_mod
-
-_F = "exp(-20*((x-0.5)**2+(y-0.5)**2))"
-BUMP = [f"0.5*{_F}", _F]
 
 n, steps = int(sys.argv[1]), int(sys.argv[2])
 times: list[float] = []

@@ -51,12 +51,16 @@ from davinci_fluids.solvers.plane.mac import (
     MacLayout,
     SparseOperator,
     face_neighbours,
-    minmod,
 )
 from davinci_fluids.solvers.plane.rigid import certified_strain_error, rigid_polish
 
 #: sides of the rectangle in the order the wall terms are stacked
 SIDES = ("left", "right", "bottom", "top")
+
+
+def minmod(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The minmod limiter: the smaller slope when ``a`` and ``b`` agree in sign, else 0."""
+    return np.where(a * b > 0, np.where(np.abs(a) < np.abs(b), a, b), 0.0)
 
 
 def upwind_face_density(layout: MacLayout, rho: np.ndarray, u: np.ndarray, w: np.ndarray,

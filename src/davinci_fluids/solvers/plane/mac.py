@@ -46,11 +46,6 @@ def face_neighbours(cells: int, periodic: bool) -> tuple[np.ndarray, np.ndarray]
     return k - 1, k
 
 
-def minmod(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """The minmod limiter: the smaller slope when ``a`` and ``b`` agree in sign, else 0."""
-    return np.where(a * b > 0, np.where(np.abs(a) < np.abs(b), a, b), 0.0)
-
-
 @dataclass(frozen=True)
 class MacLayout:
     """Sizes and index maps of a MAC grid over ``[x0, x1] × [y0, y1]``.
@@ -420,4 +415,4 @@ class SparseOperator(LinearOperator):
         return (self.abs_matrix @ np.abs(np.ravel(u))).reshape(self.range_shape)
 
 
-__all__ = ["NODE_COMPONENTS", "MacLayout", "SparseOperator", "face_neighbours", "minmod"]
+__all__ = ["NODE_COMPONENTS", "MacLayout", "SparseOperator"]

@@ -75,16 +75,24 @@ class _DualFaces:
 
     Each dual face joins ``source`` to ``target`` (a positive dual flux goes from source to
     target); ``before`` is the node beyond ``source`` and ``after`` the node beyond ``target``
-    on the same grid line, −1 where that line ends at a wall: the far upwind node of a MUSCL
-    slope.  ``keep`` selects the dual faces among the entries of the averaged flux array
-    (``None``: all of them).
+    on the same grid line, −1 where that line ends at a wall: the far upwind node of the
+    reconstruction's slope.  The dual flux of a face is the mean of the primal fluxes in the
+    two rows ``rows`` of the family's primal flux array, and ``keep`` selects the dual faces
+    among those means (``None``: all of them).
     """
 
     source: np.ndarray
     target: np.ndarray
     before: np.ndarray
     after: np.ndarray
+    rows: tuple[np.ndarray, np.ndarray]
     keep: np.ndarray | None
+
+    def fluxes(self, primal: np.ndarray) -> np.ndarray:
+        """The dual fluxes [kg s⁻¹ per unit depth] from the primal fluxes of this family (the
+        faces normal to a for the dual faces across cells, those normal to b across nodes)."""
+        mean = (0.5 * (primal[self.rows[0]] + primal[self.rows[1]])).ravel()
+        return mean if self.keep is None else mean[self.keep]
 
 
 def _beyond(index: np.ndarray, step: int, size: int, periodic: bool) -> np.ndarray:
@@ -112,35 +120,21 @@ def _dual_faces(
         out = a[:, None] * nb + b[None, :]
         return np.where((a[:, None] >= 0) & (b[None, :] >= 0), out, -1).ravel()
 
+    # across cells: the two faces of cell i; across nodes: the two cells of face line k
     across_cells = _DualFaces(
         source=flat(i, j), target=flat(hi, j), before=flat(_beyond(i, -1, nfa, periodic_a), j),
-        after=flat(_beyond(hi, 1, nfa, periodic_a), j), keep=None,
+        after=flat(_beyond(hi, 1, nfa, periodic_a), j), rows=(i, hi), keep=None,
     )  # fmt: skip
     k = np.arange(nfa)
-    _, _, ok_k = _node_cells_along(na, periodic_a)
+    cl, ch, ok_k = _node_cells_along(na, periodic_a)
     lo, lh, ok_l = _node_cells_along(nb, periodic_b)
     keep = (ok_k[:, None] & ok_l[None, :]).ravel()
     across_nodes = _DualFaces(
         source=flat(k, lo)[keep], target=flat(k, lh)[keep],
         before=flat(k, _beyond(lo, -1, nb, periodic_b))[keep],
-        after=flat(k, _beyond(lh, 1, nb, periodic_b))[keep], keep=keep,
+        after=flat(k, _beyond(lh, 1, nb, periodic_b))[keep], rows=(cl, ch), keep=keep,
     )  # fmt: skip
     return across_cells, across_nodes
-
-
-def _dual_fluxes(flux_a: np.ndarray, flux_b: np.ndarray, periodic_a: bool,
-                 periodic_b: bool) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
-    """The dual fluxes [kg s⁻¹ per unit depth] of the two families: the mean of the primal
-    fluxes of the two faces of a cell (across cells) and of the two cells of a node line
-    (across nodes)."""
-    nfa = flux_a.shape[0]
-    na = flux_b.shape[0]
-    i = np.arange(na)
-    hi = (i + 1) % nfa if periodic_a else i + 1
-    phi_cells = 0.5 * (flux_a[i] + flux_a[hi])  # (na, nb)
-    cl, ch, _ = _node_cells_along(na, periodic_a)
-    phi_nodes = 0.5 * (flux_b[cl] + flux_b[ch])  # (nfa, nfb)
-    return phi_cells.ravel(), phi_nodes.ravel()
 
 
 def _upwind_values(vel: np.ndarray, faces: _DualFaces, phi: np.ndarray) -> np.ndarray:
@@ -157,8 +151,7 @@ def _reconstructed_values(vel: np.ndarray, faces: _DualFaces, phi: np.ndarray) -
     down = np.where(forward, faces.target, faces.source)
     far = np.where(forward, faces.before, faces.after)
     has_far = far >= 0
-    far_value = np.where(has_far, vel[np.where(has_far, far, 0)], vel[down])
-    slope = np.where(has_far, 0.5 * (vel[down] - far_value), 0.0)
+    slope = np.where(has_far, 0.5 * (vel[down] - vel[np.where(has_far, far, up)]), 0.0)
     return vel[up] + 0.5 * slope
 
 
@@ -205,8 +198,8 @@ def _flux_corrected(corrections: list[np.ndarray], families: tuple[_DualFaces, .
         raise_ok = np.where(gain > 0, np.minimum(1.0, room_up / gain), 1.0)
         lower_ok = np.where(loss < 0, np.minimum(1.0, room_down / loss), 1.0)
     # the wall faces' velocity is 0 whatever they receive: no bound there
-    raise_ok = np.where(free, np.maximum(raise_ok, 0.0), 1.0)
-    lower_ok = np.where(free, np.maximum(lower_ok, 0.0), 1.0)
+    raise_ok = np.where(free, raise_ok, 1.0)
+    lower_ok = np.where(free, lower_ok, 1.0)
     limited = []
     for faces, c in zip(families, corrections, strict=True):
         factor = np.where(
@@ -241,8 +234,7 @@ def _advect_component(vel, mass_old, mass_new, flux_a, flux_b, periodic_a, perio
     velocity, the momentum it gave the wall faces and the energy guard's θ (1 for order 1)."""
     shape = vel.shape
     families = _dual_faces(shape[0], shape[1], bool(periodic_a), bool(periodic_b))
-    phi_cells, phi_nodes = _dual_fluxes(flux_a, flux_b, periodic_a, periodic_b)
-    phis = (phi_cells, phi_nodes[families[1].keep])
+    phis = (families[0].fluxes(flux_a), families[1].fluxes(flux_b))
     v, m_old, m_new, free_flat = vel.ravel(), mass_old.ravel(), mass_new.ravel(), free.ravel()
 
     def transfers(values_of):
@@ -263,12 +255,9 @@ def _advect_component(vel, mass_old, mass_new, flux_a, flux_b, periodic_a, perio
         budget = 0.5 * float(np.sum(momentum * v))
         theta = _energy_factor(new_momentum, correction, m_new, free_flat, budget)
         new_momentum = new_momentum + theta * correction
-    new_momentum = new_momentum.reshape(shape)
     # wall faces keep u = 0: what the transport sent into them is the walls' impulse
-    lost_to_walls = float(np.sum(np.where(free, 0.0, new_momentum)))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        out = np.where(free & (mass_new > 0), new_momentum / mass_new, 0.0)
-    return out, lost_to_walls, theta
+    lost_to_walls = float(np.sum(np.where(free, 0.0, new_momentum.reshape(shape))))
+    return _velocity(new_momentum, m_new, free_flat).reshape(shape), lost_to_walls, theta
 
 
 class Transported(NamedTuple):
