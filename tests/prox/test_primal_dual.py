@@ -399,6 +399,24 @@ def test_warm_start_and_list_form(wall_problem):
         solve_certified(mass, w, K, g, tol=0.0)
 
 
+def test_the_start_is_the_warm_start_of_the_largest_dual_value(wall_problem):
+    """Among ``dual0`` and its alternatives the solve starts from the one of the largest dual
+    objective: a near-exact dual among worse ones certifies at the first check wherever it is
+    in the list, and the answer is certified either way."""
+    mass, w, K, g = wall_problem
+    exact = solve_certified(mass, w, K, g, tol=1e-11)
+    cold = solve_certified(mass, w, K, g, tol=1e-9)
+    zero = np.zeros_like(exact.dual)
+    for dual0, others in ((zero, [exact.dual]), (exact.dual, [zero, 1e3 * exact.dual]),
+                          (zero, [1e3 * exact.dual, exact.dual])):  # fmt: skip
+        res = solve_certified(mass, w, K, g, tol=1e-9, dual0=dual0, dual0_alternatives=others)
+        assert res.converged and res.iterations <= 10 < cold.iterations, res.iterations
+    worse = solve_certified(mass, w, K, g, tol=1e-9, dual0=zero, dual0_alternatives=[zero])
+    assert worse.converged and worse.iterations == cold.iterations
+    with pytest.raises(ValueError, match="dual0_alternatives"):
+        solve_certified(mass, w, K, g, dual0=zero, dual0_alternatives=[np.zeros(3)])
+
+
 # --------------------------------------------------------------------------- adaptive checks
 def test_next_check_follows_the_rate():
     """A gap decaying as exp(−it/100): the spacing is half the predicted remainder, clipped to

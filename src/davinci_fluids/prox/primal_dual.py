@@ -285,6 +285,7 @@ def solve_certified(
     atol: float = 0.0,
     inner_loop: Callable | None = None,
     adaptive_checks: bool = False,
+    dual0_alternatives: Sequence[np.ndarray] = (),
 ) -> CertifiedResult:
     r"""Solve ``min_u ½‖u − w‖²_M + g(K u)`` by accelerated projected gradient on its dual,
     stopped on a certified relative duality gap.
@@ -326,6 +327,11 @@ def solve_certified(
         convergence.
     dual0 : array_like, optional
         Warm start ``q`` (a previous ``result.dual``), projected onto the feasible set first.
+    dual0_alternatives : sequence of array_like
+        Further warm starts (for example an extrapolation of the previous duals): each is
+        projected onto the feasible set, and the solve starts from the one with the largest
+        dual objective ``D(q)``, ``dual0`` included (ties keep the earlier one).  One
+        evaluation each, about one iteration's cost.  Ignored without ``dual0``.
     check_every : int
         Iterations between gap evaluations (each costs about one iteration).
     rescale : bool
@@ -460,11 +466,18 @@ def solve_certified(
             raise ValueError(f"dual0 must have shape {shape_q}, got {q0.shape}")
         if q0 is not None and not np.all(np.isfinite(q0)):
             raise ValueError("dual0 must be finite")
+        alternatives = []
+        for alt in dual0_alternatives if q0 is not None else ():
+            alt = np.asarray(alt, dtype=np.float64)
+            if alt.shape != shape_q or not np.all(np.isfinite(alt)):
+                raise ValueError(f"dual0_alternatives must be finite arrays of shape {shape_q}")
+            alternatives.append(_ldexp(alt, -e_dual))
         atol_n = float(_ldexp(atol, -e_energy))
         inner = None if inner_loop is None else inner_loop(prob.m, prob.w, prob.K, prob.g)
         run = _iterate(prob, q0 if q0 is None else _ldexp(q0, -e_dual), tol, atol_n, max_iter,
                        check_every, polish, ks, exact_zero=rescale and g.nonnegative,
-                       inner=inner, adaptive_checks=adaptive_checks)  # fmt: skip
+                       inner=inner, adaptive_checks=adaptive_checks,
+                       alternatives=alternatives)  # fmt: skip
         primal, dual_value, gap_abs = (float(_ldexp(x, e_energy)) for x in
                                        (run.ev.primal, run.ev.dual, run.ev.gap))  # fmt: skip
         u = _ldexp(run.u, ks)
@@ -555,9 +568,17 @@ def _next_check(hist_it: list[int], hist_best: list[float], target: float, base:
     return int(min(max(0.5 * remaining, base), _CHECK_SPREAD * base))
 
 
+def _dual_value(prob: _Problem, q: np.ndarray, z: np.ndarray) -> float:
+    """The dual objective ``D(q)`` (``z = Kᵀq``, ``q`` feasible), ``-inf`` where it is not
+    finite."""
+    ev = prob.evaluate(prob.primal_of(z), q, z)
+    return ev.dual if ev.finite and math.isfinite(ev.dual) else -math.inf
+
+
 def _iterate(prob: _Problem, q0: np.ndarray | None, tol: float, atol: float, max_iter: int,
              check_every: int, polish, ks: int, exact_zero: bool = False,
-             inner=None, adaptive_checks: bool = False) -> _Run:  # fmt: skip
+             inner=None, adaptive_checks: bool = False,
+             alternatives: Sequence[np.ndarray] = ()) -> _Run:  # fmt: skip
     """FISTA with gradient restart on the dual of ``prob``, stopped on the certified gap.
 
     ``exact_zero``: ``g ≥ 0`` and the problem is normalised (data of order 1), so a computed
@@ -565,11 +586,25 @@ def _iterate(prob: _Problem, q0: np.ndarray | None, tol: float, atol: float, max
     ``inner``: the compiled twin of the iterations between two checks
     (:class:`~davinci_fluids.solvers.plane._dual_kernel.CompiledInnerLoop`), or None for the
     Python loop.  ``adaptive_checks``: the spacing of :func:`_next_check` instead of a fixed
-    ``check_every``.
+    ``check_every``.  ``alternatives``: further warm starts; the one (``q0`` included) of the
+    largest finite dual objective, once projected, is the start.
     """
     g, K = prob.g, prob.K
     q = np.zeros(K.range_shape) if q0 is None else g.project(q0)
     z = K.adjoint(q)
+    if alternatives:
+        # the start is the candidate of the largest dual objective: FISTA's error bound on the
+        # dual grows with D(q*) − D(q₀).  (The gap of the pair (u(q₀), q₀) was tried first: it
+        # kept the plain warm start on flows where the extrapolated one takes 1.4× fewer
+        # iterations, because P(u(q₀)) is dominated by the friction of a primal that is not
+        # rigid yet.)
+        best = _dual_value(prob, q, z)
+        for alt in alternatives:
+            q_alt = g.project(alt)
+            z_alt = K.adjoint(q_alt)
+            value = _dual_value(prob, q_alt, z_alt)
+            if value > best:
+                q, z, best = q_alt, z_alt, value
     q_old, z_old = q, z
     tau = 1.0 / prob.lipschitz if prob.lipschitz > 0 else 1.0
     t = 1.0

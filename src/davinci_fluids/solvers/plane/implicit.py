@@ -27,7 +27,8 @@ the new face velocities v minimise (docs/plane.md, "The implicit step")
 
 ``J`` is strongly convex in the M norm, so the step has one solution, found by the certified
 dual solver :func:`~davinci_fluids.prox.primal_dual.solve_certified` to a relative duality
-gap.  Energy: comparing ``J(v)`` with ``J(0)`` gives ``E^{n+1} ≤ E^n + work − Δt·F(v)``: the
+gap, with the friction block of the dual weighted against the pressure block
+(:func:`friction_block_scale`, a diagonal preconditioner of the dual).  Energy: comparing ``J(v)`` with ``J(0)`` gives ``E^{n+1} ≤ E^n + work − Δt·F(v)``: the
 step never creates energy (its numerical dissipation is ``½‖v − w‖²_M`` and the convexity
 defect of G, both ≥ 0).  Well-balance: a state with ``v = 0`` optimal (a discrete hydrostatic
 or frictionally held state) is reproduced exactly by the next step, for every Δt, since the
@@ -36,6 +37,7 @@ optimality condition at ``v = 0`` does not involve Δt.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -56,6 +58,51 @@ from davinci_fluids.solvers.plane.rigid import certified_strain_error, rigid_pol
 
 #: sides of the rectangle in the order the wall terms are stacked
 SIDES = ("left", "right", "bottom", "top")
+
+#: the friction blocks' dual (node groups and walls) is scaled so that the node groups' row-sum
+#: bound (:func:`dual_row_bound`) is this many times the pressure block's.  Chosen by
+#: measurement on the plane's examples, two of the behaviour configs, the benchmark's bump and
+#: two stiff settling boxes (benchmarks/RESULTS.md, "Dual block balance and extrapolated warm
+#: starts", stop 21): geometric mean of the iterations 0.86, 0.75, 0.74 of the unbalanced
+#: count at 3, 8, 12; at 12 the settling box's tolerance-1e-4 run was less accurate, and at 40
+#: (node groups only) the stiffest box took 2.5× more
+FRICTION_BLOCK_WEIGHT = 8.0
+
+
+def dual_row_bound(A: sp.csr_matrix, mass: np.ndarray) -> float:
+    r"""An upper bound of the largest Gershgorin row sum of the block's dual Gram matrix
+    ``A M⁻¹ Aᵀ``: ``max_i (|A| M⁻¹ |A|ᵀ 1)_i`` (two sparse products, not the Gram itself).
+
+    It sets the scale of a dual block only (:func:`friction_block_scale`); the solver's step
+    comes from the rigorous bound of the whole stacked operator
+    (:func:`~davinci_fluids.prox.primal_dual._gram_bound`).
+    """
+    magnitude = abs(A)
+    column = magnitude.T @ np.ones(A.shape[0])
+    return float(np.max(magnitude @ (column / mass), initial=0.0))
+
+
+def friction_block_scale(pressure_rows: sp.csr_matrix, friction_rows: sp.csr_matrix,
+                         mass: np.ndarray, weight: float | None = FRICTION_BLOCK_WEIGHT) -> float:  # fmt: skip
+    r"""The factor ``s`` by which the friction blocks' rows (the node groups and the wall
+    terms) are multiplied, and their weights divided: a diagonal preconditioner of the dual.
+
+    Both blocks come normalised to unit norm bounds, but in the M⁻¹ metric of the dual their
+    curvatures differ (on the benchmark's bump the pressure rows' Gershgorin sums are 2–5.5×
+    the friction rows'), so one step 1/L gave the friction dual, which takes almost all the
+    iterations (10 per substep without friction, 300–580 with γ = 0.3), a step several times
+    smaller than its own curvature allows.  Scaling a block of the dual by ``s`` is the same
+    problem (``q_f = s q̃_f``, balls of radius ``κ/s``), with the block's step multiplied by
+    ``s²``.  ``s = √(weight · b_p / b_f)`` with ``b`` the blocks' :func:`dual_row_bound`;
+    ``weight = None`` (or an empty block) gives 1, the unbalanced problem.
+    """
+    if weight is None:
+        return 1.0
+    b_p = dual_row_bound(pressure_rows, mass)
+    b_f = dual_row_bound(friction_rows, mass)
+    if not (b_p > 0.0 and b_f > 0.0):
+        return 1.0
+    return float(np.sqrt(weight * b_p / b_f))
 
 
 def minmod(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -166,6 +213,8 @@ def implicit_step(
     density_floor: float = 0.0,
     order: int = 2,
     compiled: bool = True,
+    friction_weight: float | None = FRICTION_BLOCK_WEIGHT,
+    dual0_alternatives: Sequence[np.ndarray] = (),
 ) -> ImplicitResult:
     """One implicit step (see module docstring).
 
@@ -190,6 +239,9 @@ def implicit_step(
         Δt f / ρ_face added to ``w`` on each face [m s⁻¹], or None.
     tol, max_iter, dual0
         Certified relative gap, iteration cap, warm start (the previous step's dual).
+    dual0_alternatives
+        Further warm starts of the first solve (an extrapolation of the previous duals): it
+        starts from whichever, ``dual0`` included, has the largest dual objective.
     closure0
         The previous step's closure coefficient per node (paper closure).
     outer_tol, max_outer
@@ -202,6 +254,10 @@ def implicit_step(
         Run the dual iterations in the compiled loop (:mod:`._dual_kernel`;
         an ``expression`` law always runs in Python).  Its iterates equal the Python loop's bit
         for bit: the switch changes the time, not the answer.
+    friction_weight
+        The dual block balance of :func:`friction_block_scale` (None: unbalanced).  It changes
+        the solver's path, not the problem: ``dual0`` and the returned ``dual`` are always in
+        the unbalanced form, so a warm start or a checkpoint does not depend on it.
     """
     nx, ny = layout.nx, layout.ny
     A = layout.area
@@ -229,10 +285,15 @@ def implicit_step(
     alpha = 1.0 / Dop.norm_bound() if Dop.norm_bound() > 0 else 1.0
     Bop = SparseOperator(B)
     beta = 1.0 / Bop.norm_bound() if Bop.norm_bound() > 0 else 1.0
+    # and then the friction blocks (node groups and walls) weighted against the pressure block
+    # in the dual's metric
+    friction_scale = friction_block_scale(Dmat * alpha, B * beta, mass, friction_weight)
+    beta *= friction_scale
     stored = StoredEnergy(eos, rho, potential, A, scale=alpha)
     ops = [SparseOperator(Dmat * alpha)]
     ops.append(SparseOperator(B * beta, range_shape=(B.shape[0] // NODE_COMPONENTS,
                                                      NODE_COMPONENTS)))  # fmt: skip
+    friction_dual = slice(Dmat.shape[0], None)  # the node groups, then the walls
     wall_rows = []
     for side in SIDES:
         spec = walls[side]
@@ -250,13 +311,16 @@ def implicit_step(
         Wmat = sp.vstack([r[1] for r in wall_rows]).tocsr()
         Wcoef = np.concatenate([r[2] for r in wall_rows])
         Wval = np.concatenate([np.full(r[1].shape[0], r[3]) for r in wall_rows])
-        ops.append(SparseOperator(Wmat))
+        # the wall terms are friction too: weighted with the node groups (with the walls left
+        # unweighted, a shear cell stopped on a certified iterate whose creep was 35× less
+        # accurate)
+        ops.append(SparseOperator(Wmat * friction_scale))
     outer_tol = max(10.0 * tol, 1e-10) if outer_tol is None else outer_tol
 
-    def solve(coef: np.ndarray, q0):
+    def solve(coef: np.ndarray, q0, alternatives=()):
         fns_k = [stored, GroupNorm((kappa * coef).ravel() / beta, group_axes=(1,))]
         if wall_rows:
-            fns_k.append(WallTerm(Wcoef, Wval))
+            fns_k.append(WallTerm(Wcoef / friction_scale, Wval * friction_scale))
         # absolute target: the energy scale of the step, i.e. the kinetic energy of the data
         # and of what gravity gives in one step, plus the work friction can do at that speed
         # over a cell (the friction terms are first order in a velocity error, so a gap
@@ -272,7 +336,7 @@ def implicit_step(
         result = solve_certified(mass, data, ops, fns_k, tol=tol, max_iter=max_iter, dual0=q0,
                                  rescale=False, atol=tol * e_ref, polish=polish,
                                  inner_loop=compile_inner_loop if compiled else None,
-                                 adaptive_checks=True)  # fmt: skip
+                                 adaptive_checks=True, dual0_alternatives=alternatives)  # fmt: skip
         return result, e_ref
 
     # candidates whose near-rigid regions are made exactly rigid (kept only if certified
@@ -284,7 +348,17 @@ def implicit_step(
         coef = np.ones(layout.nodes) if closure0 is None else closure0.copy()
     else:
         coef = np.ones(layout.nodes)
-    res, e_ref = solve(coef, dual0)
+
+    def balanced(q):
+        # from the unbalanced form (q_f = s q̃_f); a dual of another shape is left to the
+        # solver, which refuses it
+        q = np.array(q, dtype=np.float64)
+        q.reshape(-1)[friction_dual] /= friction_scale
+        return q
+
+    if dual0 is not None:
+        dual0 = balanced(dual0)
+    res, e_ref = solve(coef, dual0, [balanced(q) for q in dual0_alternatives])
     iterations = res.iterations
     residual = float("nan")
     outer = 1
@@ -326,9 +400,11 @@ def implicit_step(
         slip = Wmat @ v - Wval
         fric += float(np.sum(Wcoef * np.abs(slip)))
         # the wall's impulse on the material is −q_w; its work at the wall speed
-        wall_work = float(np.sum(-q_w * Wval))
+        wall_work = float(np.sum(-(q_w * friction_scale) * Wval))
+    dual = np.array(res.dual, dtype=np.float64)
+    dual.reshape(-1)[friction_dual] *= friction_scale  # back to the unbalanced form
     return ImplicitResult(
-        u=un, w=wn, density=rho_new, dual=res.dual, gap_abs=res.gap_abs,
+        u=un, w=wn, density=rho_new, dual=dual, gap_abs=res.gap_abs,
         # the gap relative to the larger of |P|, |D| and the step's energy scale: the quantity
         # the stopping rule bounds by the tolerance (docs/plane.md, "One step")
         gap=res.gap_abs / max(abs(res.primal), abs(res.dual_value), e_ref, 1e-300),

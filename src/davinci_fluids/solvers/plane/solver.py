@@ -146,6 +146,10 @@ class PlaneSolver:
         self.mass = self.rho0 * lay.area
         self.eos = material.pressure
         self._dual: np.ndarray | None = None
+        # the dual of the substep before the last one, and the two substeps' sizes: for the
+        # extrapolated warm start (:meth:`_extrapolated_dual`)
+        self._dual_previous: np.ndarray | None = None
+        self._substep_sizes: tuple[float, ...] = ()
         self._closure: np.ndarray | None = None
         for side in PLANE_SIDES:  # every wall velocity must evaluate
             walls[side].velocity_at(0.0)
@@ -237,6 +241,24 @@ class PlaneSolver:
         iy = np.where(lay.free_w, h * (fy * A + my * kick_g[1]), 0.0)
         return (ix / mx, iy / my), (ix, iy)
 
+    def _extrapolated_dual(self, h: float) -> list[np.ndarray]:
+        """The last substep's dual extrapolated linearly, ``2 q_n − q_{n−1}``, as a further
+        warm start of a substep of size ``h``; none unless the two substeps before had the
+        same size ``h`` (the friction dual is an impulse, Δt times a stress).
+
+        The implicit solve starts from it or from ``q_n``, whichever has the larger dual
+        objective (:func:`~davinci_fluids.prox.primal_dual.solve_certified`'s
+        ``dual0_alternatives``): the extrapolation predicts the new dual where the flow
+        evolves smoothly and overshoots where it stops within a few steps (a settling box), and
+        the dual objective tells them apart (benchmarks/RESULTS.md, "Dual block balance and
+        extrapolated warm starts", stop 21).  The answer is the certified minimiser either way.
+        """
+        if (self._dual_previous is not None and self._dual is not None
+                and self._dual_previous.shape == self._dual.shape
+                and self._substep_sizes == (h, h)):  # fmt: skip
+            return [2.0 * self._dual - self._dual_previous]
+        return []
+
     def _substep(self, rho, u, w, t: float, h: float):
         mat = self.material
         kick, impulse = self._body_impulse(rho, t + h, h)
@@ -245,6 +267,7 @@ class PlaneSolver:
             background_stress=mat.background_stress, walls=self._wall_specs(t + h),
             gravity=self.gravity_potential, potential=self.potential, body_impulse=kick,
             tol=self.tolerance, max_iter=self.max_iter, dual0=self._dual,
+            dual0_alternatives=self._extrapolated_dual(h),
             closure0=self._closure, density_floor=self.density_floor, order=self.order,
             compiled=self.compiled,
         ), impulse  # fmt: skip
@@ -333,7 +356,8 @@ class PlaneSolver:
             if np.isfinite(res.residual):
                 residuals.append(res.residual)
                 failures += int(res.residual > max(100 * self.tolerance, 1e-10))
-            self._dual = res.dual
+            self._dual_previous, self._dual = self._dual, res.dual
+            self._substep_sizes = (*self._substep_sizes[-1:], h)
             self._closure = res.closure_coefficient
             rho, u, w, before = res.density, un, wn, after
             done = dt if h == remaining else done + h  # the last substep lands on dt exactly
@@ -424,12 +448,18 @@ class PlaneSolver:
         return BudgetIncrement()
 
     def get_state(self) -> dict[str, Any]:
-        return {"dual": self._dual, "closure": self._closure}
+        return {"dual": self._dual, "closure": self._closure,
+                "dual_previous": self._dual_previous,
+                "substep_sizes": list(self._substep_sizes)}  # fmt: skip
 
     def set_state(self, state: Any) -> None:
         state = state or {}
         self._dual = state.get("dual")
         self._closure = state.get("closure")
+        # absent from checkpoints written before stop 21: the next substep then starts from
+        # the plain warm start
+        self._dual_previous = state.get("dual_previous")
+        self._substep_sizes = tuple(float(h) for h in state.get("substep_sizes", ()))
 
     def settings(self) -> dict[str, Any]:
         return {"closure": self.material.closure, "cfl": self.cfl, "tolerance": self.tolerance,
