@@ -190,6 +190,10 @@ class _Problem:
         """``u(q) = w − M⁻¹ Kᵀq`` from ``z = Kᵀq``."""
         return self.w - z / self.m
 
+    def dual_value(self, q: np.ndarray, z: np.ndarray) -> float:
+        """``D(q) = <w, z> − ½‖z‖²_{M⁻¹} − g*(q)`` with ``z = Kᵀq``, ``q`` feasible."""
+        return float(np.sum(self.w * z) - 0.5 * np.sum(z * z / self.m)) - self.g.conjugate(q)
+
     def evaluate(self, u: np.ndarray, q: np.ndarray, z: np.ndarray) -> _Eval:
         r"""Gap of the pair ``(u, q)`` (``q`` feasible, ``z = Kᵀq``):
         ``½‖u − u(q)‖²_M + [g(Ku) + g*(q) − <Ku, q>]``, both parts ≥ 0."""
@@ -201,7 +205,7 @@ class _Problem:
         d = u - w
         fid = 0.5 * float(np.sum(m * d * d))
         primal = fid + self.g(y)
-        dual = float(np.sum(w * z) - 0.5 * np.sum(z * z / m)) - self.g.conjugate(q)
+        dual = self.dual_value(q, z)
         # round-off: y = fl(Ku) is off by ≲ n·eps·|K||u| (the Fenchel–Young terms move by the
         # sensitivity of g to that), their own evaluation rounds at the scale of g(|y|), and
         # u(q) is off by eps(|w| + |δz|/m) with ‖δz‖ ≲ eps‖K‖‖q‖
@@ -331,7 +335,7 @@ def solve_certified(
         Further warm starts (for example an extrapolation of the previous duals): each is
         projected onto the feasible set, and the solve starts from the one with the largest
         dual objective ``D(q)``, ``dual0`` included (ties keep the earlier one).  One
-        evaluation each, about one iteration's cost.  Ignored without ``dual0``.
+        dual evaluation each (about one iteration's cost).  Ignored without ``dual0``.
     check_every : int
         Iterations between gap evaluations (each costs about one iteration).
     rescale : bool
@@ -568,13 +572,6 @@ def _next_check(hist_it: list[int], hist_best: list[float], target: float, base:
     return int(min(max(0.5 * remaining, base), _CHECK_SPREAD * base))
 
 
-def _dual_value(prob: _Problem, q: np.ndarray, z: np.ndarray) -> float:
-    """The dual objective ``D(q)`` (``z = Kᵀq``, ``q`` feasible), ``-inf`` where it is not
-    finite."""
-    ev = prob.evaluate(prob.primal_of(z), q, z)
-    return ev.dual if ev.finite and math.isfinite(ev.dual) else -math.inf
-
-
 def _iterate(prob: _Problem, q0: np.ndarray | None, tol: float, atol: float, max_iter: int,
              check_every: int, polish, ks: int, exact_zero: bool = False,
              inner=None, adaptive_checks: bool = False,
@@ -598,11 +595,15 @@ def _iterate(prob: _Problem, q0: np.ndarray | None, tol: float, atol: float, max
         # kept the plain warm start on flows where the extrapolated one takes 1.4× fewer
         # iterations, because P(u(q₀)) is dominated by the friction of a primal that is not
         # rigid yet.)
-        best = _dual_value(prob, q, z)
+        def start_value(q_c, z_c):  # D(q), −inf where it is not finite
+            value = prob.dual_value(q_c, z_c)
+            return value if math.isfinite(value) else -math.inf
+
+        best = start_value(q, z)
         for alt in alternatives:
             q_alt = g.project(alt)
             z_alt = K.adjoint(q_alt)
-            value = _dual_value(prob, q_alt, z_alt)
+            value = start_value(q_alt, z_alt)
             if value > best:
                 q, z, best = q_alt, z_alt, value
     q_old, z_old = q, z
