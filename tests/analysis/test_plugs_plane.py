@@ -12,6 +12,7 @@ from davinci_fluids.analysis.plugs_plane import (
     PlaneTracking,
     boundary_force,
     label_plane_plugs,
+    link_components,
     plane_plug_records,
     plane_plug_table,
     plug_records_columns,
@@ -100,6 +101,48 @@ def test_labels_follow_the_first_cell_faces_only_and_drop_small_components():
     assert lab[0, 2] == 1 and lab[1, 3] == 2 and np.all(lab[3:, 3:] == 3)
     big = label_plane_plugs(rigid, min_cells=2)
     assert big.max() == 1 and np.array_equal(big == 1, lab == 3)
+
+
+@FAST
+@given(
+    shape=st.tuples(st.integers(1, 7), st.integers(1, 7)),
+    density=st.floats(0.0, 1.0),
+    min_cells=st.integers(1, 4),
+    seed=st.integers(0, 2**32 - 1),
+)
+def test_link_components_against_a_search_over_the_links(shape, density, min_cells, seed):
+    """Random links (link_x[i, j] joins (i, j) to (i + 1 mod nx, j), link_y likewise): the
+    labels of a breadth-first search over the links, numbered by their first cell in C order,
+    components below ``min_cells`` and cells without a link dropped."""
+    rng = np.random.default_rng(seed)
+    nx, ny = shape
+    link_x, link_y = rng.random(shape) < density, rng.random(shape) < density
+    neighbours = {(i, j): [] for i in range(nx) for j in range(ny)}
+    for i, j in zip(*np.nonzero(link_x), strict=True):
+        neighbours[i, j].append(((i + 1) % nx, j))
+        neighbours[(i + 1) % nx, j].append((i, j))
+    for i, j in zip(*np.nonzero(link_y), strict=True):
+        neighbours[i, j].append((i, (j + 1) % ny))
+        neighbours[i, (j + 1) % ny].append((i, j))
+    expected = np.zeros(shape, dtype=int)
+    seen, k = set(), 0
+    for start in sorted(neighbours):
+        if start in seen or not neighbours[start]:
+            continue
+        comp, queue = [], deque([start])
+        seen.add(start)
+        while queue:
+            cell = queue.popleft()
+            comp.append(cell)
+            for other in neighbours[cell]:
+                if other not in seen:
+                    seen.add(other)
+                    queue.append(other)
+        if len(comp) >= min_cells:
+            k += 1
+            for cell in comp:
+                expected[cell] = k
+    np.testing.assert_array_equal(link_components(link_x, link_y, min_cells), expected)
 
 
 def test_a_one_cell_wide_periodic_axis_has_no_self_face():

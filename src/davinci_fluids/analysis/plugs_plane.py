@@ -59,14 +59,14 @@ def link_components(link_x: np.ndarray, link_y: np.ndarray, min_cells: int = 2) 
     if not linked.any():
         return labels.reshape(nx, ny)
     sizes = np.bincount(comp[linked], minlength=comp.max() + 1)
-    order: dict[int, int] = {}
-    for cell in np.nonzero(linked)[0]:
-        c = int(comp[cell])
-        if sizes[c] < min_cells:
-            continue
-        if c not in order:
-            order[c] = len(order) + 1
-        labels[cell] = order[c]
+    cells = np.flatnonzero(linked & (sizes[comp] >= min_cells))  # in C order
+    if cells.size:
+        # number the components by their first cell (np.unique gives each one's first index
+        # in ``cells``), as a loop over the cells in C order would
+        found, first = np.unique(comp[cells], return_index=True)
+        number = np.zeros(comp.max() + 1, dtype=np.int64)
+        number[found[np.argsort(first)]] = np.arange(1, found.size + 1)
+        labels[cells] = number[comp[cells]]
     return labels.reshape(nx, ny)
 
 
