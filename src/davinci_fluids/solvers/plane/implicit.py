@@ -287,10 +287,11 @@ def implicit_step(
     beta = 1.0 / Bop.norm_bound() if Bop.norm_bound() > 0 else 1.0
     # and then the friction blocks (node groups and walls) weighted against the pressure block
     # in the dual's metric
-    friction_scale = friction_block_scale(Dmat * alpha, B * beta, mass, friction_weight)
+    pressure_rows = Dmat * alpha
+    friction_scale = friction_block_scale(pressure_rows, B * beta, mass, friction_weight)
     beta *= friction_scale
     stored = StoredEnergy(eos, rho, potential, A, scale=alpha)
-    ops = [SparseOperator(Dmat * alpha)]
+    ops = [SparseOperator(pressure_rows)]
     ops.append(SparseOperator(B * beta, range_shape=(B.shape[0] // NODE_COMPONENTS,
                                                      NODE_COMPONENTS)))  # fmt: skip
     friction_dual = slice(Dmat.shape[0], None)  # the node groups, then the walls
@@ -388,6 +389,8 @@ def implicit_step(
     n1 = int(np.prod(parts[1]))
     q = res.dual.ravel()
     q_p, q_f, q_w = q[:n0], q[n0 : n0 + n1], q[n0 + n1 :]
+    dual = np.array(res.dual, dtype=np.float64)
+    dual.reshape(-1)[friction_dual] *= friction_scale  # back to the unbalanced form
     imp_p_total = -(ops[0].adjoint(q_p))  # pressure + gravity (scaled block)
     # split gravity from pressure: the gravity part of the dual is −A φ (per cell, unscaled)
     imp_g = -(Dmat.T @ (-A * potential.ravel()))
@@ -399,10 +402,8 @@ def implicit_step(
     if wall_rows:
         slip = Wmat @ v - Wval
         fric += float(np.sum(Wcoef * np.abs(slip)))
-        # the wall's impulse on the material is −q_w; its work at the wall speed
-        wall_work = float(np.sum(-(q_w * friction_scale) * Wval))
-    dual = np.array(res.dual, dtype=np.float64)
-    dual.reshape(-1)[friction_dual] *= friction_scale  # back to the unbalanced form
+        # the wall's impulse on the material is −q_w (unbalanced); its work at the wall speed
+        wall_work = float(np.sum(-dual.reshape(-1)[n0 + n1 :] * Wval))
     return ImplicitResult(
         u=un, w=wn, density=rho_new, dual=dual, gap_abs=res.gap_abs,
         # the gap relative to the larger of |P|, |D| and the step's energy scale: the quantity

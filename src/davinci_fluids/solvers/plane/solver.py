@@ -253,9 +253,7 @@ class PlaneSolver:
         the dual objective tells them apart (benchmarks/RESULTS.md, "Dual block balance and
         extrapolated warm starts", stop 21).  The answer is the certified minimiser either way.
         """
-        if (self._dual_previous is not None and self._dual is not None
-                and self._dual_previous.shape == self._dual.shape
-                and self._substep_sizes == (h, h)):  # fmt: skip
+        if self._dual_previous is not None and self._substep_sizes == (h, h):
             return [2.0 * self._dual - self._dual_previous]
         return []
 
