@@ -383,6 +383,30 @@ def test_tolerance_below_round_off_is_reported(wall_problem):
     assert res.iterations <= 20_000
 
 
+def test_the_atol_limit_accepts_the_round_off_floor_and_no_more(wall_problem):
+    """A target below the gap's round-off (tol 1e-17) fails; with ``atol_limit`` the gap at its
+    round-off floor is certified, and the certificate then holds within that limit; a limit
+    below the round-off changes nothing; a limit the ordinary target already meets changes
+    nothing either."""
+    mass, w, K, g = wall_problem
+    base = solve_certified(mass, w, K, g, tol=1e-9)
+    energy = 0.5 * float(np.sum(mass * w * w))
+    floor = solve_certified(mass, w, K, g, tol=1e-17, atol_limit=1e-9 * energy)
+    assert floor.converged and "round-off floor" in floor.message, floor.message
+    assert floor.gap_abs <= floor.rounding * max(abs(floor.primal), abs(floor.dual_value))
+    assert floor.gap_abs <= 1e-9 * energy
+    assert floor.iterations >= base.iterations
+    # a limit below the round-off: the honest failure, as without it
+    tight = solve_certified(mass, w, K, g, tol=1e-17, atol_limit=1e-30 * energy)
+    assert not tight.converged and "round-off" in tight.message
+    # a limit the ordinary target meets: bit for bit the solve without it
+    same = solve_certified(mass, w, K, g, tol=1e-9, atol_limit=1e-12 * energy)
+    np.testing.assert_array_equal(same.u, base.u)
+    assert same.iterations == base.iterations
+    with pytest.raises(ValueError, match="atol_limit"):
+        solve_certified(mass, w, K, g, atol_limit=-1.0)
+
+
 def test_warm_start_and_list_form(wall_problem):
     mass, w, K, g = wall_problem
     res = solve_certified(mass, w, K, g, tol=1e-9)

@@ -57,14 +57,38 @@ def test_galilean_invariance_to_grid_accuracy():
     assert order > 0.5, (e16, e32, order)
 
 
+def _velocity_defects(cells, V=0.5, t_end=0.125, tolerance=1e-6):
+    """L1/area defects of v_x and v_y of the bump carried by (V, 0) (benchmarks/plane_studies
+    galilean.py: loop dt = t_end/(cells/2), each run substepped by its own CFL)."""
+    flow = ["0.5*exp(-20*((x-0.5)**2+(y-0.5)**2))", "exp(-20*((x-0.5)**2+(y-0.5)**2))"]
+    kw = dict(t_end=t_end, dt=t_end / (cells // 2), snapshots=2)
+    runs = [run_plane(plane_solver((cells, cells), friction=0.3, tolerance=tolerance), f, **kw)
+            for f in (flow, [f"{V} + {flow[0]}", flow[1]])]  # fmt: skip
+    shift = round(V * t_end * cells)
+    return [float(np.abs(runs[1][k].values[-1] - off
+                         - np.roll(runs[0][k].values[-1], shift, axis=0)).mean())
+            for k, off in (("velocity_x", V), ("velocity_y", 0.0))]  # fmt: skip
+
+
+def test_the_velocities_defect_converges_at_the_default_tolerance():
+    """The velocities' own defect (below the density's) falls from 32² to 64² at the default
+    tolerance 1e-6: measured orders 1.01 (v_x) and 0.77 (v_y).  With the solver's scales taken
+    in the lab frame (before stop 22) it did not: v_x 1.59e-4 → 1.65e-4, the carried run being
+    solved less precisely in proportion to V (benchmarks/RESULTS.md 2b, 2c)."""
+    coarse, fine = _velocity_defects(32), _velocity_defects(64)
+    for c, f in zip(coarse, fine, strict=True):
+        assert np.log2(c / f) > 0.5, (coarse, fine)
+
+
 def _plateau_plug_accelerations(tolerance):
     """A disc of radius 0.2 at rest inside a flow v = (0, φ), φ = −min(1, 10(r − 0.2)) outside
     it (not unidirectional: φ varies along x and y, and the flank compresses material against
-    the disc, which makes v_x).  The
-    disc stays one plug of fixed cells while the flank drags it, and it barely moves (|V| < 0.1,
-    a fiftieth of a cell per step), so no cell joins or leaves it and no momentum is carried
-    through its edge.  Returns (measured, predicted) accelerations over the steps whose
-    membership did not change (y; x vanishes by symmetry)."""
+    the disc, which makes v_x).  At this
+    tolerance the disc's rigid core (12 cells) stays one plug of fixed cells while the flank
+    drags it, and it barely moves (|V| < 0.1, a fiftieth of a cell per step), so no cell joins
+    or leaves it and little momentum is carried through its edge.  Returns the measured
+    accelerations, (Accel) of the same steps and (Accel) of the steps before, over the steps
+    whose membership did not change (y; x vanishes by symmetry)."""
     r = "sqrt((x-0.5)**2+(y-0.5)**2)"
     phi = f"-where({r} < 0.2, 0.0, where({r} > 0.3, 1.0, 10*({r}-0.2)))"
     solver = plane_solver((20, 20), friction=0.4, tolerance=tolerance)
@@ -78,25 +102,30 @@ def _plateau_plug_accelerations(tolerance):
     assert np.unique(ids[rows]).size == 1 and rows.size == 3  # one plug, at every step
     cells = [ds.plug_id.values[int(np.argmin(np.abs(ds.time.values - t[k])))] == ids[k]
              for k in rows]  # fmt: skip
-    measured, predicted = [], []
+    measured, predicted, lagged = [], [], []
     for a, b, ca, cb in zip(rows[:-1], rows[1:], cells[:-1], cells[1:], strict=True):
         assert np.array_equal(ca, cb) and ca.sum() >= 4  # the same cells: fixed membership
         assert abs(plug_table(ds)["acceleration_x"][b]) < 1e-9
         v = plug_table(ds)["velocity_y"]
         measured.append((v[b] - v[a]) / (t[b] - t[a]))
-        predicted.append(plug_table(ds)["acceleration_y"][b])
-    return np.array(measured), np.array(predicted)
+        predicted.append(plug_table(ds)["acceleration_y"][b])  # the forces of the step a → b
+        lagged.append(plug_table(ds)["acceleration_y"][a])  # those of the step before
+    return np.array(measured), np.array(predicted), np.array(lagged)
 
 
-def test_plug_acceleration_equals_its_forces_to_the_solver_precision():
-    """(Accel) from the boundary forces against dV/dt of a plug of fixed membership: they
-    agree to ~1e-4 relative at tolerance 1e-8 and the mismatch falls about tenfold with the
-    tolerance (the mismatch is the solver's, not the model's).  With a growing plug the two
-    differ by the momentum of the cells that join it (test_plane.py)."""
-    err = {}
-    for tol in (1e-8, 1e-9):
-        measured, predicted = _plateau_plug_accelerations(tol)
-        assert np.all(np.abs(predicted) > 1.0)  # a real acceleration
-        err[tol] = float(np.max(np.abs(measured / predicted - 1)))
-    assert err[1e-8] < 1e-3
-    assert err[1e-9] < err[1e-8] / 3, err
+def test_plug_acceleration_equals_its_forces():
+    """(Accel) from the boundary forces against dV/dt of a plug of fixed membership, at
+    tolerance 1e-8: they agree to 2e-4 relative, and the forces of the step before miss by
+    9–12 % (so the comparison can fail).  The 2e-4 is not the solver's precision: it is the
+    momentum that the transport carries through the plug's edge, which is not a force (with
+    friction 0.2 the mismatch is 3.1e-4 at tolerance 1e-8 and 1e-9 alike).  An earlier
+    version also required the mismatch to fall tenfold at tolerance 1e-9; it did only because
+    there the plug was a different, central 4-cell core: the flank compresses the disc, whose
+    rigid core shrinks as the tolerance tightens, and at 1e-9 (with the scales of stop 22) it
+    changes its cells between steps (docs/plane.md, "Plug forces").  With a growing plug the
+    two differ by the momentum of the cells that join it (test_plane.py)."""
+    measured, predicted, lagged = _plateau_plug_accelerations(1e-8)
+    assert np.all(np.abs(predicted) > 1.0)  # a real acceleration
+    err = float(np.max(np.abs(measured / predicted - 1)))
+    assert err < 1e-3, err
+    assert float(np.min(np.abs(measured / lagged - 1))) > 30 * err

@@ -290,6 +290,7 @@ def solve_certified(
     inner_loop: Callable | None = None,
     adaptive_checks: bool = False,
     dual0_alternatives: Sequence[np.ndarray] = (),
+    atol_limit: float = 0.0,
 ) -> CertifiedResult:
     r"""Solve ``min_u ½‖u − w‖²_M + g(K u)`` by accelerated projected gradient on its dual,
     stopped on a certified relative duality gap.
@@ -326,6 +327,14 @@ def solve_certified(
         ``gap_abs + rounding ≤ max(tol·max(|P|, |D|), atol)``.  Default 0 (relative only).
         A time stepper may pass ``tol · ½‖w‖²_M`` so that steps whose minimum is (nearly) 0,
         such as exactly rigid data, are certified against the data's energy instead.
+    atol_limit : float
+        Optional, ≥ ``atol``: where the gap's round-off estimate keeps ``atol`` out of reach,
+        a gap below its own round-off (``gap_abs + rounding ≤ 2·rounding``) also counts as
+        converged, provided that bound is at most ``atol_limit``.  So the absolute target is
+        ``max(atol, min(2·rounding, atol_limit))``: float64's resolution of the gap, never
+        looser than ``atol_limit``.  Default 0 (off).  The plane passes its target in the
+        frame of the mean flow as ``atol`` and the lab frame's as ``atol_limit``
+        (:func:`~davinci_fluids.solvers.plane.implicit.implicit_step`).
     max_iter : int
         Iteration cap; reaching it returns ``converged=False``.  It never declares
         convergence.
@@ -438,6 +447,8 @@ def solve_certified(
         raise ValueError(f"tol must be finite and > 0, got {tol!r}")
     if not (math.isfinite(atol) and atol >= 0):
         raise ValueError(f"atol must be finite and >= 0, got {atol!r}")
+    if not (math.isfinite(atol_limit) and atol_limit >= 0):
+        raise ValueError(f"atol_limit must be finite and >= 0, got {atol_limit!r}")
     if int(max_iter) < 1 or int(check_every) < 1:
         raise ValueError("max_iter and check_every must be >= 1")
     max_iter, check_every = int(max_iter), int(check_every)
@@ -477,11 +488,12 @@ def solve_certified(
                 raise ValueError(f"dual0_alternatives must be finite arrays of shape {shape_q}")
             alternatives.append(_ldexp(alt, -e_dual))
         atol_n = float(_ldexp(atol, -e_energy))
+        limit_n = float(_ldexp(atol_limit, -e_energy))
         inner = None if inner_loop is None else inner_loop(prob.m, prob.w, prob.K, prob.g)
         run = _iterate(prob, q0 if q0 is None else _ldexp(q0, -e_dual), tol, atol_n, max_iter,
                        check_every, polish, ks, exact_zero=rescale and g.nonnegative,
                        inner=inner, adaptive_checks=adaptive_checks,
-                       alternatives=alternatives)  # fmt: skip
+                       alternatives=alternatives, atol_limit=limit_n)  # fmt: skip
         primal, dual_value, gap_abs = (float(_ldexp(x, e_energy)) for x in
                                        (run.ev.primal, run.ev.dual, run.ev.gap))  # fmt: skip
         u = _ldexp(run.u, ks)
@@ -572,10 +584,17 @@ def _next_check(hist_it: list[int], hist_best: list[float], target: float, base:
     return int(min(max(0.5 * remaining, base), _CHECK_SPREAD * base))
 
 
+def _target(tol: float, ev: _Eval, atol: float, atol_limit: float) -> float:
+    """The absolute gap target of an evaluation: ``max(tol·scale, atol)``, raised to twice the
+    evaluation's round-off estimate, up to ``atol_limit``, where that estimate keeps it out of
+    reach (:func:`solve_certified`'s ``atol_limit``)."""
+    return max(tol * ev.scale, atol, min(2.0 * ev.rounding, atol_limit))
+
+
 def _iterate(prob: _Problem, q0: np.ndarray | None, tol: float, atol: float, max_iter: int,
              check_every: int, polish, ks: int, exact_zero: bool = False,
              inner=None, adaptive_checks: bool = False,
-             alternatives: Sequence[np.ndarray] = ()) -> _Run:  # fmt: skip
+             alternatives: Sequence[np.ndarray] = (), atol_limit: float = 0.0) -> _Run:  # fmt: skip
     """FISTA with gradient restart on the dual of ``prob``, stopped on the certified gap.
 
     ``exact_zero``: ``g ≥ 0`` and the problem is normalised (data of order 1), so a computed
@@ -633,13 +652,14 @@ def _iterate(prob: _Problem, q0: np.ndarray | None, tol: float, atol: float, max
                 return _Run(u, q, ev, it, True, (
                     f"converged: P(u) = 0 after {it} iterations and P >= 0, so u is an exact "
                     "minimiser (u = w, K u = 0)"), restarts, False)  # fmt: skip
-            if ev.scale < _TINY and atol <= 0.0:  # with atol the absolute target decides
+            # with an absolute target, that target decides
+            if ev.scale < _TINY and max(atol, atol_limit) <= 0.0:
                 return _Run(u, q, ev, it, False, (
                     f"not converged: |P| and |D| are below {_TINY:.0e} (P = {ev.primal:.3e}), so "
                     "the relative gap is meaningless (underflow); rescale the problem"), restarts,
                     False)  # fmt: skip
             rel, rnd = ev.rel(ev.gap), ev.rel(ev.rounding)
-            target = max(tol * ev.scale, atol)
+            target = _target(tol, ev, atol, atol_limit)
             reach = _POLISH_REACH * target  # the same as rel <= 1e3 tol without atol
             if polish is not None and ev.gap + ev.rounding > target and ev.gap <= reach:
                 cand = _ldexp(np.asarray(polish(_ldexp(u, ks)), dtype=np.float64), -ks)
@@ -649,14 +669,19 @@ def _iterate(prob: _Problem, q0: np.ndarray | None, tol: float, atol: float, max
                 if ev_c.finite and ev_c.rel(ev_c.gap) < rel:
                     u, ev, polished = cand, ev_c, True
                     rel, rnd = ev.rel(ev.gap), ev.rel(ev.rounding)
-                    target = max(tol * ev.scale, atol)
+                    target = _target(tol, ev, atol, atol_limit)
             best = min(best, rel)
             hist_it.append(it)
             hist_best.append(best)
             if ev.gap + ev.rounding <= target:
                 how = " (polished primal)" if polished else ""
-                crit = (f"<= tol {tol:.1e}" if rel + rnd <= tol
-                        else f"within atol (absolute gap {ev.gap + ev.rounding:.3e}, normalised)")  # fmt: skip
+                if rel + rnd <= tol:
+                    crit = f"<= tol {tol:.1e}"
+                elif ev.gap + ev.rounding <= max(tol * ev.scale, atol):
+                    crit = f"within atol (absolute gap {ev.gap + ev.rounding:.3e}, normalised)"
+                else:
+                    crit = (f"at the round-off floor (absolute gap {ev.gap:.3e} below its round-off "
+                            "estimate, within atol_limit; normalised)")  # fmt: skip
                 return _Run(u, q, ev, it, True, (
                     f"converged: relative gap {rel:.3e} (+ round-off estimate {rnd:.1e}) {crit} "
                     f"after {it} iterations{how}"), restarts, polished)  # fmt: skip

@@ -56,6 +56,9 @@ from davinci_fluids.solvers.plane.mac import (
 )
 from davinci_fluids.solvers.plane.rigid import certified_strain_error, rigid_polish
 
+#: machine epsilon of float64
+EPS = float(np.finfo(float).eps)
+
 #: sides of the rectangle in the order the wall terms are stacked
 SIDES = ("left", "right", "bottom", "top")
 
@@ -154,6 +157,27 @@ class WallSpec:
     velocity: float = 0.0  #: tangential wall velocity at the step's end time [m s⁻¹]
 
 
+def galilean_components(periodic: Sequence[bool], walls) -> tuple[bool, bool]:
+    """Along which axes ``(x, y)`` a uniform velocity is a symmetry of the step's problem: the
+    axis is periodic (no wall stops its normal flow) and no frictional wall lies along it (a
+    frictional wall's traction acts on the slip relative to the wall: the wall fixes the
+    frame).  ``walls`` maps each side to an object with ``type`` and ``friction``
+    (:class:`WallSpec` or :class:`~davinci_fluids.model.boundary.Wall`).
+
+    The solver's velocity scales (the energy scale of the stopping rule, and the strain
+    tolerance of the rigid links) are taken relative to the mean flow along these axes, so
+    that a flow carried at a uniform velocity is solved and diagnosed as it is at rest
+    (Galilean invariance, docs/plane.md)."""
+
+    def frictional(side: str) -> bool:
+        return walls[side].type == "frictional" and walls[side].friction > 0
+
+    return (
+        bool(periodic[0]) and not (frictional("bottom") or frictional("top")),
+        bool(periodic[1]) and not (frictional("left") or frictional("right")),
+    )
+
+
 @dataclass
 class ImplicitResult:
     """What the implicit step returns (face arrays are full, walls included)."""
@@ -162,7 +186,9 @@ class ImplicitResult:
     w: np.ndarray
     density: np.ndarray
     dual: np.ndarray
-    gap: float  #: gap_abs / max(|P|, |D|, E_ref): ≤ tolerance when converged
+    #: gap_abs / max(|P|, |D|, E_ref): ≤ tolerance when converged, unless certified at the
+    #: gap's round-off floor (``solve_certified``'s ``atol_limit``)
+    gap: float
     gap_abs: float
     iterations: int
     converged: bool
@@ -327,23 +353,40 @@ def implicit_step(
         # over a cell (the friction terms are first order in a velocity error, so a gap
         # relative to this scale bounds the velocity error by about tol · v_ref)
         g_speed = float(np.hypot(*gravity)) * dt
-        v_ref = float(np.max(np.abs(data), initial=0.0)) + g_speed
-        if wall_rows:
-            v_ref = max(v_ref, float(np.max(np.abs(Wval), initial=0.0)))
-        e_ref = 0.5 * float(np.sum(mass * (np.abs(data) + g_speed) ** 2))
-        e_ref += v_ref / h_min * float(np.sum(kappa * coef))
-        if wall_rows:
-            e_ref += v_ref * float(np.sum(Wcoef))
+
+        def energy_scale(velocity: np.ndarray, speed: float) -> float:
+            v_ref = speed + g_speed
+            if wall_rows:
+                v_ref = max(v_ref, float(np.max(np.abs(Wval), initial=0.0)))
+            scale = 0.5 * float(np.sum(mass * (np.abs(velocity) + g_speed) ** 2))
+            scale += v_ref / h_min * float(np.sum(kappa * coef))
+            if wall_rows:
+                scale += v_ref * float(np.sum(Wcoef))
+            return scale
+
+        # the scale in the frame of the mean flow, along the axes where that is a symmetry: a
+        # scale in the lab frame would solve a carried flow less precisely, in proportion to
+        # the carrying speed (docs/plane.md, "Galilean invariance").  Where float64 cannot
+        # resolve that target (no relative motion at all), a gap at its round-off floor
+        # counts, up to the lab frame's target: never looser than the lab frame's rule
+        e_ref = energy_scale(relative, layout.velocity_scale(data, boosts))
+        if boosts[0] or boosts[1]:
+            e_lab = energy_scale(data, float(np.max(np.abs(data), initial=0.0)))
+        else:
+            e_lab = e_ref
         result = solve_certified(mass, data, ops, fns_k, tol=tol, max_iter=max_iter, dual0=q0,
-                                 rescale=False, atol=tol * e_ref, polish=polish,
+                                 rescale=False, atol=tol * e_ref, atol_limit=tol * e_lab,
+                                 polish=polish,
                                  inner_loop=compile_inner_loop if compiled else None,
                                  adaptive_checks=True, dual0_alternatives=alternatives)  # fmt: skip
         return result, e_ref
 
     # candidates whose near-rigid regions are made exactly rigid (kept only if certified
     # better): links below √tol · max|v| / h are candidate plug links
+    boosts = galilean_components(layout.periodic, walls)
+    relative = layout.relative_to_mean(data, mass, boosts)
     polish = rigid_polish(layout, mass, rotation=closure == "strain_rate",
-                          tol=float(np.sqrt(tol)) / h_min)  # fmt: skip
+                          tol=float(np.sqrt(tol)) / h_min, frame=boosts)  # fmt: skip
     if closure == "paper":
         # the first iterate is the strain-rate problem (c = 1), unless warm-started
         coef = np.ones(layout.nodes) if closure0 is None else closure0.copy()
@@ -373,8 +416,12 @@ def implicit_step(
             coef = 0.5 * (coef + _paper_coefficient(layout, res.u, tol_g=tol_g))
             res, e_ref = solve(coef, res.dual)
             iterations += res.iterations
-            norm = max(float(np.sqrt(np.sum(mass * res.u**2))),
-                       float(np.sqrt(np.sum(mass * data**2))), 1e-300)  # fmt: skip
+            # relative to the flow's scale in the frame of its mean flow, as the stopping rule
+            # (the floor: the round-off of the lab frame's velocities)
+            u_rel = layout.relative_to_mean(res.u, mass, boosts)
+            norm = max(float(np.sqrt(np.sum(mass * u_rel**2))),
+                       float(np.sqrt(np.sum(mass * relative**2))),
+                       1e3 * EPS * float(np.sqrt(np.sum(mass * data**2))), 1e-300)  # fmt: skip
             residual = float(np.sqrt(np.sum(mass * (res.u - v_prev) ** 2))) / norm
             v_prev = res.u
             if residual <= outer_tol or not res.converged:

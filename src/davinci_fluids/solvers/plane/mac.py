@@ -126,6 +126,40 @@ class MacLayout:
         """The unknown vector of full face arrays (wall entries dropped)."""
         return np.concatenate([u[self.free_u], w[self.free_w]])
 
+    def relative_to_mean(
+        self, v: np.ndarray, mass: np.ndarray, components: tuple[bool, bool]
+    ) -> np.ndarray:
+        """The unknown vector ``v`` less the mass-weighted mean of each selected component
+        (``components = (x, y)``): the velocity in the frame of the mean flow, along the axes
+        where a uniform velocity is a symmetry of the problem
+        (:func:`~davinci_fluids.solvers.plane.implicit.galilean_components`).  Unselected
+        components are returned as they are, bit for bit."""
+        out = np.array(v, dtype=np.float64)
+        for part, selected in zip((slice(0, self.n_u), slice(self.n_u, None)), components,
+                                  strict=True):  # fmt: skip
+            m = mass[part]
+            if selected and m.size and m.sum() > 0:
+                out[part] -= float(np.sum(m * out[part]) / m.sum())
+        return out
+
+    def velocity_scale(self, v: np.ndarray, components: tuple[bool, bool]) -> float:
+        """The flow's velocity scale [m s⁻¹] of the unknown vector ``v``: over the two
+        components, the largest of max|v_a| (an unselected component, seen from the walls'
+        frame) and max v_a − min v_a (a selected one: the largest speed of one material point
+        relative to another, the same in every frame moving along that axis).  Both bound
+        the velocity difference across a cell, which is what friction works on."""
+        scale = 0.0
+        for part, selected in zip((slice(0, self.n_u), slice(self.n_u, None)), components,
+                                  strict=True):  # fmt: skip
+            values = v[part]
+            if values.size == 0:
+                continue
+            if selected:
+                scale = max(scale, float(values.max() - values.min()))
+            else:
+                scale = max(scale, float(np.max(np.abs(values))))
+        return scale
+
     @cached_property
     def _u_index(self) -> np.ndarray:
         """Index of each x-face in the unknown vector (−1 at walls)."""

@@ -72,7 +72,8 @@ def _faces_of(layout: MacLayout, cells: np.ndarray) -> tuple[np.ndarray, np.ndar
     return fu & lay.free_u, fw & lay.free_w
 
 
-def rigid_polish(layout: MacLayout, mass: np.ndarray, rotation: bool, tol: float):
+def rigid_polish(layout: MacLayout, mass: np.ndarray, rotation: bool, tol: float,
+                 frame: tuple[bool, bool] = (False, False)):  # fmt: skip
     """The polish hook of the implicit step (module docstring): ``v ↦ candidate``.
 
     Parameters
@@ -85,7 +86,13 @@ def rigid_polish(layout: MacLayout, mass: np.ndarray, rotation: bool, tol: float
         Fit rotations too (``strain_rate``: its plugs are rigid motions); without them
         (``paper``: its plugs are ∇v = 0) the links must also have no vorticity.
     tol
-        Strain rate [s⁻¹] below which a link is taken as rigid for the candidate.
+        Strain rate [s⁻¹] per unit of velocity below which a link is taken as rigid for the
+        candidate: the threshold is ``tol`` times the flow's velocity scale
+        (:meth:`~davinci_fluids.solvers.plane.mac.MacLayout.velocity_scale`: along the axes of
+        ``frame``, the range of the velocity).
+    frame
+        The velocity components whose mean flow is a symmetry of the step
+        (:func:`~davinci_fluids.solvers.plane.implicit.galilean_components`).
     """
     lay = layout
     yu = (np.arange(lay.ny) + 0.5) * lay.hy  # positions relative to the box corner
@@ -94,7 +101,7 @@ def rigid_polish(layout: MacLayout, mass: np.ndarray, rotation: bool, tol: float
 
     def polish(v: np.ndarray) -> np.ndarray:
         u, w = lay.split(v)
-        vmax = float(np.max(np.abs(v), initial=0.0))
+        vmax = lay.velocity_scale(v, frame)
         links = rigid_links(lay, u, w, tol * max(vmax, 1e-300), vorticity=not rotation)
         labels = link_components(*links)
         uc, wc = u.copy(), w.copy()

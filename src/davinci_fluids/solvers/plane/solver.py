@@ -34,7 +34,7 @@ from davinci_fluids.grids import CartesianGrid
 from davinci_fluids.model.plane import PLANE_SIDES, PlaneForcing, PlaneMaterial, PlaneWalls
 from davinci_fluids.model.profiles import as_profile
 from davinci_fluids.solvers.base import Certificate, Term
-from davinci_fluids.solvers.plane.implicit import WallSpec, implicit_step
+from davinci_fluids.solvers.plane.implicit import WallSpec, galilean_components, implicit_step
 from davinci_fluids.solvers.plane.mac import MacLayout
 from davinci_fluids.solvers.plane.rigid import certified_strain_error, rigid_links
 from davinci_fluids.solvers.plane.transport import advect_momentum, advective_rate
@@ -409,10 +409,14 @@ class PlaneSolver:
         A polished step (:mod:`~davinci_fluids.solvers.plane.rigid`) is rigid to round-off in
         its plugs: the floor ``1e3 eps max|v| / h``.  Otherwise a link must be rigid both
         within the certified velocity error ε = √(2 gap_abs / m_min) (4ε/h) *and* below
-        √tolerance · max|v| / h: the certified bound alone is too coarse to tell a slowly
+        √tolerance · V / h: the certified bound alone is too coarse to tell a slowly
         shearing region from a rigid one (it once made a whole box "rigid" while its velocity
         varied by 20 %), and the second bound keeps a region whose velocity differs by more
-        than √tolerance of the flow's scale across a cell from ever being called a plug."""
+        than √tolerance of the flow's scale across a cell from ever being called a plug.  V is
+        the flow's velocity scale: max|v| along walled axes, the velocity's range along the
+        axes where a uniform velocity is a symmetry
+        (:func:`~davinci_fluids.solvers.plane.implicit.galilean_components`), so that a
+        carried flow has the plugs of the flow at rest."""
         lay = self.layout
         h = min(lay.hx, lay.hy)
         vmax = float(max(np.abs(res.u).max(), np.abs(res.w).max(), 1e-300))
@@ -421,7 +425,11 @@ class PlaneSolver:
             return floor
         mx, my = self.face_masses(res.density)
         certified = certified_strain_error(res.gap_abs, float(min(mx.min(), my.min())), h)
-        return floor + min(certified, np.sqrt(self.tolerance) * vmax / h)
+        # the flow's velocity scale, the same in every frame moving along the axes where that
+        # is a symmetry: the round-off floor above is the lab frame's, the rigidity test is not
+        frame = galilean_components(lay.periodic, self.walls)
+        v_scale = lay.velocity_scale(lay.join(res.u, res.w), frame)
+        return floor + min(certified, np.sqrt(self.tolerance) * v_scale / h)
 
     def rigid_links(self, res) -> tuple[np.ndarray, np.ndarray]:
         """Rigid links of a step's result (:func:`~davinci_fluids.solvers.plane.rigid.rigid_links`),
