@@ -269,8 +269,8 @@ def test_plugs_accelerate_as_their_boundary_forces_say():
     # the cells that join a growing plug carry velocities a cell's difference away from its
     # own, and the transport carries momentum through its edge: both move its mean velocity
     # and neither is a force, so the two agree better as the plug grows back (16 % at 34
-    # cells, 9 % as it regrows from 7 to 18 cells, 6 % at 22 cells by t = 0.03 at 20² with
-    # the second-order transport; 4 % with upwind momentum transport; docs/plane.md, "Plugs")
+    # cells, 11 % at 28, 5–6 % as it shrinks to 7 and regrows to 16, 4.5 % at 19 cells by
+    # t = 0.03 at 20² with the second-order transport, stop 22; docs/plane.md, "Plugs")
     assert error[-1] < 0.07
     assert error[-1] < error[1]
 

@@ -5,7 +5,9 @@ import numpy as np
 import pytest
 from plane_helpers import plane_solver, run_plane
 
+import davinci_fluids.solvers.plane.solver as plane_solver_module
 from davinci_fluids.analysis.plug_table import plug_table
+from davinci_fluids.solvers.plane.transport import Transported
 
 pytestmark = [pytest.mark.convergence, pytest.mark.slow]
 
@@ -113,19 +115,26 @@ def _plateau_plug_accelerations(tolerance):
     return np.array(measured), np.array(predicted), np.array(lagged)
 
 
-def test_plug_acceleration_equals_its_forces():
+def test_plug_acceleration_equals_its_forces(monkeypatch):
     """(Accel) from the boundary forces against dV/dt of a plug of fixed membership, at
-    tolerance 1e-8: they agree to 2e-4 relative, and the forces of the step before miss by
-    9–12 % (so the comparison can fail).  The 2e-4 is not the solver's precision: it is the
-    momentum that the transport carries through the plug's edge, which is not a force (with
-    friction 0.2 the mismatch is 3.1e-4 at tolerance 1e-8 and 1e-9 alike).  An earlier
-    version also required the mismatch to fall tenfold at tolerance 1e-9; it did only because
-    there the plug was a different, central 4-cell core: the flank compresses the disc, whose
-    rigid core shrinks as the tolerance tightens, and at 1e-9 (with the scales of stop 22) it
-    changes its cells between steps (docs/plane.md, "Plug forces").  With a growing plug the
-    two differ by the momentum of the cells that join it (test_plane.py)."""
+    tolerance 1e-8.  With the momentum transport switched off, (Accel) is the implicit step's
+    change of the plug's velocity: they agree to 1.5e-5 relative (before stop 22, whose forces
+    summed the faces inside the plug only, 3.1e-4).  With the transport they agree to 2e-4:
+    the rest is the momentum the transport carries through the plug's edge, which is not a
+    force.  The forces of the step before miss by 9–12 % (so the comparison can fail).  An
+    earlier version also required the mismatch to fall tenfold at tolerance 1e-9; it did only
+    because there the plug was a different, central 4-cell core: the flank compresses the
+    disc, whose rigid core shrinks as the tolerance tightens, and at 1e-9 (with the scales of
+    stop 22) it changes its cells between steps (docs/plane.md, "Plug forces").  With a
+    growing plug the two differ by the momentum of the cells that join it (test_plane.py)."""
     measured, predicted, lagged = _plateau_plug_accelerations(1e-8)
     assert np.all(np.abs(predicted) > 1.0)  # a real acceleration
     err = float(np.max(np.abs(measured / predicted - 1)))
     assert err < 1e-3, err
     assert float(np.min(np.abs(measured / lagged - 1))) > 30 * err
+    # the implicit step alone: the transport leaves the face velocities as they are
+    monkeypatch.setattr(plane_solver_module, "advect_momentum",
+                        lambda layout, u, w, *a, **k: Transported(u.copy(), w.copy(),
+                                                                  np.zeros(2), 1.0))  # fmt: skip
+    measured, predicted, _ = _plateau_plug_accelerations(1e-8)
+    assert float(np.max(np.abs(measured / predicted - 1))) < 5e-5

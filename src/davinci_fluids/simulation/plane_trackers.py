@@ -10,10 +10,16 @@ Plugs in the plane are connected sets of cells linked by *rigid links*: two neig
 cells whose strain rates and the shear at the two nodes of their common face vanish within
 the certified precision (for the ``paper`` closure also the vorticity: its plugs are
 ∇v = 0).  A plug's forces are the sums of the step's face impulses (pressure, friction,
-gravity and body force) over the faces inside the plug, divided by the step: since every
-interior impulse is the discrete divergence of a face or node stress, that sum *is* the
-boundary integral of the stresses just outside the plug ((NormalForce), (FrictionForce); a
-discrete Gauss theorem), and (Accel) divides it by the mass of the same faces.
+gravity and body force) over the faces of its cells, divided by the step, each face weighted
+by the share of its dual cell that lies in the plug (1 inside, about ½ on the plug's edge).
+Every impulse is the discrete divergence of a face or node stress, so that sum *is* the
+boundary integral of the stresses at the plug's edge, the mean of the two sides
+((NormalForce), (FrictionForce); a discrete Gauss theorem), and (Accel) divides it by the
+plug's mass.  Then (Accel) is exactly the implicit step's change of the plug's velocity (its
+cells' mass-weighted mean of their averaged face values), to the solver's precision; the
+transport adds what it carries through the edge.  Until stop 22 the sums ran over the faces
+inside the plug only (the boundary integral half a cell inside the edge), and (Accel) and the
+measured dV/dt differed by 2–4e-4 of a fixed plug's acceleration whatever the tolerance.
 """
 
 from __future__ import annotations
@@ -202,30 +208,43 @@ class PlaneTracker(Tracker):
 
     @staticmethod
     def _forces(solver, labels, rho, imp_x, imp_y, dt) -> dict[int, dict[str, float]]:
-        """Per plug: the face impulses inside it over the step, per unit time, and (Accel)
-        over the mass of the same faces (module docstring)."""
+        """Per plug: the face impulses of its cells' faces over the step, per unit time, each
+        weighted by the share of the face's dual cell that lies in the plug, and (Accel) over
+        the plug's mass (module docstring)."""
         lay = solver.layout
         lo_x, hi_x = lay.face_cells_x()
         lo_y, hi_y = lay.face_cells_y()
         mx, my = solver.face_masses(rho)
+        cell_mass = rho * lay.area
         out: dict[int, dict[str, float]] = {}
         nx, ny = lay.nx, lay.ny
-        lab_x_lo = np.where((lo_x >= 0)[:, None], labels[np.clip(lo_x, 0, nx - 1)], 0)
-        lab_x_hi = np.where((hi_x < nx)[:, None], labels[np.clip(hi_x, 0, nx - 1)], 0)
-        lab_y_lo = np.where((lo_y >= 0)[None, :], labels[:, np.clip(lo_y, 0, ny - 1)], 0)
-        lab_y_hi = np.where((hi_y < ny)[None, :], labels[:, np.clip(hi_y, 0, ny - 1)], 0)
+        ok_x_lo, ok_x_hi = (lo_x >= 0)[:, None], (hi_x < nx)[:, None]
+        ok_y_lo, ok_y_hi = (lo_y >= 0)[None, :], (hi_y < ny)[None, :]
+        cx_lo, cx_hi = np.clip(lo_x, 0, nx - 1), np.clip(hi_x, 0, nx - 1)
+        cy_lo, cy_hi = np.clip(lo_y, 0, ny - 1), np.clip(hi_y, 0, ny - 1)
+        lab_x_lo = np.where(ok_x_lo, labels[cx_lo], 0)
+        lab_x_hi = np.where(ok_x_hi, labels[cx_hi], 0)
+        lab_y_lo = np.where(ok_y_lo, labels[:, cy_lo], 0)
+        lab_y_hi = np.where(ok_y_hi, labels[:, cy_hi], 0)
+        # each side's half of a face's dual cell, over the face's inertia
+        half_x_lo = np.where(ok_x_lo, 0.5 * cell_mass[cx_lo], 0.0) / mx
+        half_x_hi = np.where(ok_x_hi, 0.5 * cell_mass[cx_hi], 0.0) / mx
+        half_y_lo = np.where(ok_y_lo, 0.5 * cell_mass[:, cy_lo], 0.0) / my
+        half_y_hi = np.where(ok_y_hi, 0.5 * cell_mass[:, cy_hi], 0.0) / my
         for label in range(1, int(labels.max(initial=0)) + 1):
-            in_x = (lab_x_lo == label) & (lab_x_hi == label) & lay.free_u
-            in_y = (lab_y_lo == label) & (lab_y_hi == label) & lay.free_w
+            share_x = np.where(lay.free_u, half_x_lo * (lab_x_lo == label)
+                               + half_x_hi * (lab_x_hi == label), 0.0)  # fmt: skip
+            share_y = np.where(lay.free_w, half_y_lo * (lab_y_lo == label)
+                               + half_y_hi * (lab_y_hi == label), 0.0)  # fmt: skip
             rec = {}
             for k, part in enumerate(("normal_force", "friction_force", "body_force")):
-                rec[f"{part}_x"] = float(imp_x[k][in_x].sum() / dt)
-                rec[f"{part}_y"] = float(imp_y[k][in_y].sum() / dt)
-            mxs, mys = float(mx[in_x].sum()), float(my[in_y].sum())
+                rec[f"{part}_x"] = float(np.sum(share_x * imp_x[k]) / dt)
+                rec[f"{part}_y"] = float(np.sum(share_y * imp_y[k]) / dt)
+            mass = float(cell_mass[labels == label].sum())
             fx = rec["normal_force_x"] + rec["friction_force_x"] + rec["body_force_x"]
             fy = rec["normal_force_y"] + rec["friction_force_y"] + rec["body_force_y"]
-            rec["acceleration_x"] = fx / mxs if mxs > 0 else np.nan
-            rec["acceleration_y"] = fy / mys if mys > 0 else np.nan
+            rec["acceleration_x"] = fx / mass if mass > 0 else np.nan
+            rec["acceleration_y"] = fy / mass if mass > 0 else np.nan
             out[label] = rec
         return out
 
