@@ -101,11 +101,15 @@ def test_a_carried_step_is_solved_as_the_step_at_rest(V):
         assert np.array_equal(a, b)
 
 
-def test_a_uniform_translation_of_a_varying_density_is_still_certified():
-    """No relative motion at all: the frame-invariant energy scale vanishes, and the lab frame's
-    (times √ε) keeps the target above the gap evaluation's round-off."""
-    solver = plane_solver((10, 10), friction=0.3, density="1 + 0.2*sin(2*pi*x)")
+def test_a_uniform_translation_is_certified_at_the_round_off_floor():
+    """No relative motion at all (uniform density and velocity): the frame-invariant energy
+    scale vanishes, and so do |P| and |D|.  The step is certified at the gap's round-off
+    floor, within the lab frame's target (``solve_certified``'s ``atol_limit``), and it
+    leaves the translation exactly as it is.  Checked: without ``atol_limit`` every substep
+    fails ("tol below the round-off estimate") and the run stops."""
+    solver = plane_solver((10, 10), friction=0.3)
     state = solver.initial_velocity(["1.5", "0"])
-    res = solver.step(state, 0.0, 0.01)
-    assert np.isfinite(res.certificate.gap)
-    assert res.certificate.gap_abs >= 0
+    rep = solver.step(state, 0.0, 0.01)
+    assert np.array_equal(rep.velocity["face_velocity_x"], state["face_velocity_x"])
+    assert np.array_equal(rep.velocity["face_velocity_y"], state["face_velocity_y"])
+    assert np.array_equal(rep.velocity["density"], state["density"])

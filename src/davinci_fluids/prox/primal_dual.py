@@ -680,8 +680,12 @@ def _iterate(prob: _Problem, q0: np.ndarray | None, tol: float, atol: float, max
                 elif ev.gap + ev.rounding <= max(tol * ev.scale, atol):
                     crit = f"within atol (absolute gap {ev.gap + ev.rounding:.3e}, normalised)"
                 else:
-                    crit = (f"at the round-off floor (absolute gap {ev.gap:.3e} below its round-off "
-                            "estimate, within atol_limit; normalised)")  # fmt: skip
+                    # the relative numbers mean little here (|P| and |D| may vanish): the
+                    # absolute ones say it
+                    return _Run(u, q, ev, it, True, (
+                        f"converged at the round-off floor: absolute gap {ev.gap:.3e} at most "
+                        f"its round-off estimate {ev.rounding:.3e} and within atol_limit "
+                        f"(normalised units) after {it} iterations{how}"), restarts, polished)  # fmt: skip
                 return _Run(u, q, ev, it, True, (
                     f"converged: relative gap {rel:.3e} (+ round-off estimate {rnd:.1e}) {crit} "
                     f"after {it} iterations{how}"), restarts, polished)  # fmt: skip

@@ -170,8 +170,10 @@ class PlaneTracker(Tracker):
         out.attrs["plug_rule"] = ("cells joined by rigid links: both cells' D_xx, D_yy and the node "
                                   "shear of their face (paper: and the vorticity) below the "
                                   "round-off floor 1e3 eps max|v|/h where the step was polished, "
-                                  "else below min(4 eps/h, sqrt(tol) max|v|/h), eps = "
-                                  "sqrt(2 gap_abs/m_min)")  # fmt: skip
+                                  "else below min(4 eps/h, sqrt(tol) V/h), eps = "
+                                  "sqrt(2 gap_abs/m_min), V the flow's velocity scale (max|v| "
+                                  "along walled axes, the velocity's range along periodic axes "
+                                  "without frictional walls)")  # fmt: skip
         return out
 
     def _plugs(self, solver, snaps, times, rho, vx, vy):

@@ -368,7 +368,9 @@ def implicit_step(
         # scale in the lab frame would solve a carried flow less precisely, in proportion to
         # the carrying speed (docs/plane.md, "Galilean invariance").  Where float64 cannot
         # resolve that target (no relative motion at all), a gap at its round-off floor
-        # counts, up to the lab frame's target: never looser than the lab frame's rule
+        # counts, up to the lab frame's target: that fallback is never looser than the lab
+        # frame's rule.  (The target itself can be: the range of a flow whose velocities
+        # straddle 0 is up to twice its max|v|.)
         e_ref = energy_scale(relative, layout.velocity_scale(data, boosts))
         if boosts[0] or boosts[1]:
             e_lab = energy_scale(data, float(np.max(np.abs(data), initial=0.0)))
@@ -382,7 +384,8 @@ def implicit_step(
         return result, e_ref
 
     # candidates whose near-rigid regions are made exactly rigid (kept only if certified
-    # better): links below √tol · max|v| / h are candidate plug links
+    # better): links below √tol · V / h are candidate plug links, V the velocity scale
+    # (MacLayout.velocity_scale)
     boosts = galilean_components(layout.periodic, walls)
     relative = layout.relative_to_mean(data, mass, boosts)
     polish = rigid_polish(layout, mass, rotation=closure == "strain_rate",
