@@ -407,6 +407,25 @@ def test_the_atol_limit_accepts_the_round_off_floor_and_no_more(wall_problem):
         solve_certified(mass, w, K, g, atol_limit=-1.0)
 
 
+def test_a_polish_that_never_helps_is_tried_once_per_decade_of_the_gap(wall_problem):
+    """After a candidate that was not better, the next is tried only once the gap has fallen
+    tenfold: from 10³ times the target down to it, at most four tries (checked: trying at
+    every check within reach made 8 tries here, now 2); the answer is the unpolished solve's."""
+    mass, w, K, g = wall_problem
+    tries = []
+
+    def useless(u):
+        tries.append(1)
+        return u + 1.0  # never better
+
+    base = solve_certified(mass, w, K, g, tol=1e-9)
+    res = solve_certified(mass, w, K, g, tol=1e-9, polish=useless)
+    assert res.converged and not res.polished
+    assert 1 <= len(tries) <= 4, len(tries)
+    np.testing.assert_array_equal(res.u, base.u)
+    assert res.iterations == base.iterations
+
+
 def test_warm_start_and_list_form(wall_problem):
     mass, w, K, g = wall_problem
     res = solve_certified(mass, w, K, g, tol=1e-9)

@@ -35,6 +35,10 @@ _STALL_SLOW = 50_000
 _MIN_ITER_FLOOR = 100
 # polish candidates are tried once the gap is within this factor of tol
 _POLISH_REACH = 1e3
+# after a candidate that was not better, the next is tried only once the gap has fallen by
+# this factor: on the plane's benchmark bump no candidate was ever taken, and trying one at
+# every check (13–15 per solve) cost a sixth of a step at 256² (benchmarks/RESULTS.md, stop 22)
+_POLISH_RETRY = 10.0
 
 
 @dataclass
@@ -630,6 +634,7 @@ def _iterate(prob: _Problem, q0: np.ndarray | None, tol: float, atol: float, max
     t = 1.0
     it = restarts = 0
     best = math.inf
+    polish_failed_at = math.inf  # the gap at the last candidate that was not better
     hist_it: list[int] = []
     hist_best: list[float] = []
     spacing = check_every
@@ -661,7 +666,8 @@ def _iterate(prob: _Problem, q0: np.ndarray | None, tol: float, atol: float, max
             rel, rnd = ev.rel(ev.gap), ev.rel(ev.rounding)
             target = _target(tol, ev, atol, atol_limit)
             reach = _POLISH_REACH * target  # the same as rel <= 1e3 tol without atol
-            if polish is not None and ev.gap + ev.rounding > target and ev.gap <= reach:
+            if (polish is not None and ev.gap + ev.rounding > target and ev.gap <= reach
+                    and ev.gap * _POLISH_RETRY <= polish_failed_at):  # fmt: skip
                 cand = _ldexp(np.asarray(polish(_ldexp(u, ks)), dtype=np.float64), -ks)
                 if cand.shape != u.shape:
                     raise ValueError(f"polish returned shape {cand.shape}, expected {u.shape}")
@@ -670,6 +676,8 @@ def _iterate(prob: _Problem, q0: np.ndarray | None, tol: float, atol: float, max
                     u, ev, polished = cand, ev_c, True
                     rel, rnd = ev.rel(ev.gap), ev.rel(ev.rounding)
                     target = _target(tol, ev, atol, atol_limit)
+                else:
+                    polish_failed_at = ev.gap
             best = min(best, rel)
             hist_it.append(it)
             hist_best.append(best)
