@@ -682,21 +682,20 @@ def _iterate(prob: _Problem, q0: np.ndarray | None, tol: float, atol: float, max
             hist_it.append(it)
             hist_best.append(best)
             if ev.gap + ev.rounding <= target:
-                how = " (polished primal)" if polished else ""
+                how = f" after {it} iterations" + (" (polished primal)" if polished else "")
+                relative = f"converged: relative gap {rel:.3e} (+ round-off estimate {rnd:.1e})"
                 if rel + rnd <= tol:
-                    crit = f"<= tol {tol:.1e}"
+                    message = f"{relative} <= tol {tol:.1e}{how}"
                 elif ev.gap + ev.rounding <= max(tol * ev.scale, atol):
-                    crit = f"within atol (absolute gap {ev.gap + ev.rounding:.3e}, normalised)"
+                    message = (f"{relative} within atol (absolute gap "
+                               f"{ev.gap + ev.rounding:.3e}, normalised){how}")  # fmt: skip
                 else:
                     # the relative numbers mean little here (|P| and |D| may vanish): the
                     # absolute ones say it
-                    return _Run(u, q, ev, it, True, (
-                        f"converged at the round-off floor: absolute gap {ev.gap:.3e} at most "
-                        f"its round-off estimate {ev.rounding:.3e} and within atol_limit "
-                        f"(normalised units) after {it} iterations{how}"), restarts, polished)  # fmt: skip
-                return _Run(u, q, ev, it, True, (
-                    f"converged: relative gap {rel:.3e} (+ round-off estimate {rnd:.1e}) {crit} "
-                    f"after {it} iterations{how}"), restarts, polished)  # fmt: skip
+                    message = (f"converged at the round-off floor: absolute gap {ev.gap:.3e} at "
+                               f"most its round-off estimate {ev.rounding:.3e} and within "
+                               f"atol_limit (normalised units){how}")  # fmt: skip
+                return _Run(u, q, ev, it, True, message, restarts, polished)
             if ev.rounding > target and it >= _MIN_ITER_FLOOR:
                 return _Run(u, q, ev, it, False, (
                     f"not converged: tol {tol:.1e} is below the round-off estimate {rnd:.1e} of the "

@@ -214,30 +214,30 @@ class PlaneTracker(Tracker):
         weighted by the share of the face's dual cell that lies in the plug, and (Accel) over
         the plug's mass (module docstring)."""
         lay = solver.layout
-        lo_x, hi_x = lay.face_cells_x()
-        lo_y, hi_y = lay.face_cells_y()
-        mx, my = solver.face_masses(rho)
+        face_mass = solver.face_masses(rho)
         cell_mass = rho * lay.area
         out: dict[int, dict[str, float]] = {}
-        nx, ny = lay.nx, lay.ny
-        ok_x_lo, ok_x_hi = (lo_x >= 0)[:, None], (hi_x < nx)[:, None]
-        ok_y_lo, ok_y_hi = (lo_y >= 0)[None, :], (hi_y < ny)[None, :]
-        cx_lo, cx_hi = np.clip(lo_x, 0, nx - 1), np.clip(hi_x, 0, nx - 1)
-        cy_lo, cy_hi = np.clip(lo_y, 0, ny - 1), np.clip(hi_y, 0, ny - 1)
-        lab_x_lo = np.where(ok_x_lo, labels[cx_lo], 0)
-        lab_x_hi = np.where(ok_x_hi, labels[cx_hi], 0)
-        lab_y_lo = np.where(ok_y_lo, labels[:, cy_lo], 0)
-        lab_y_hi = np.where(ok_y_hi, labels[:, cy_hi], 0)
-        # each side's half of a face's dual cell, over the face's inertia
-        half_x_lo = np.where(ok_x_lo, 0.5 * cell_mass[cx_lo], 0.0) / mx
-        half_x_hi = np.where(ok_x_hi, 0.5 * cell_mass[cx_hi], 0.0) / mx
-        half_y_lo = np.where(ok_y_lo, 0.5 * cell_mass[:, cy_lo], 0.0) / my
-        half_y_hi = np.where(ok_y_hi, 0.5 * cell_mass[:, cy_hi], 0.0) / my
+
+        def sides(axis: int):
+            """For each face normal to ``axis`` and each of its two sides (low, high): the
+            label of the cell there (0 outside the box) and that cell's half of the face's
+            dual cell over the face's inertia."""
+            n = labels.shape[axis]
+            result = []
+            for cell in (lay.face_cells_x, lay.face_cells_y)[axis]():
+                inside = np.expand_dims((cell >= 0) & (cell < n), 1 - axis)
+                cell = np.clip(cell, 0, n - 1)
+                label = np.where(inside, np.take(labels, cell, axis=axis), 0)
+                half = np.where(inside, 0.5 * np.take(cell_mass, cell, axis=axis), 0.0)
+                result.append((label, half / face_mass[axis]))
+            return result
+
+        faces = ((sides(0), lay.free_u), (sides(1), lay.free_w))
         for label in range(1, int(labels.max(initial=0)) + 1):
-            share_x = np.where(lay.free_u, half_x_lo * (lab_x_lo == label)
-                               + half_x_hi * (lab_x_hi == label), 0.0)  # fmt: skip
-            share_y = np.where(lay.free_w, half_y_lo * (lab_y_lo == label)
-                               + half_y_hi * (lab_y_hi == label), 0.0)  # fmt: skip
+            share_x, share_y = (
+                np.where(free, sum(half * (lab == label) for lab, half in side), 0.0)
+                for side, free in faces
+            )
             rec = {}
             for k, part in enumerate(("normal_force", "friction_force", "body_force")):
                 rec[f"{part}_x"] = float(np.sum(share_x * imp_x[k]) / dt)

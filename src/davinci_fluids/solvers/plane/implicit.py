@@ -355,6 +355,7 @@ def implicit_step(
         g_speed = float(np.hypot(*gravity)) * dt
 
         def energy_scale(velocity: np.ndarray, speed: float) -> float:
+            # speed: the flow's velocity scale (the friction work is at most that over a cell)
             v_ref = speed + g_speed
             if wall_rows:
                 v_ref = max(v_ref, float(np.max(np.abs(Wval), initial=0.0)))
@@ -371,11 +372,8 @@ def implicit_step(
         # counts, up to the lab frame's target: that fallback is never looser than the lab
         # frame's rule.  (The target itself can be: the range of a flow whose velocities
         # straddle 0 is up to twice its max|v|.)
-        e_ref = energy_scale(relative, layout.velocity_scale(data, boosts))
-        if boosts[0] or boosts[1]:
-            e_lab = energy_scale(data, float(np.max(np.abs(data), initial=0.0)))
-        else:
-            e_lab = e_ref
+        e_ref = energy_scale(relative, relative_speed)
+        e_lab = energy_scale(data, lab_speed) if boosts[0] or boosts[1] else e_ref
         result = solve_certified(mass, data, ops, fns_k, tol=tol, max_iter=max_iter, dual0=q0,
                                  rescale=False, atol=tol * e_ref, atol_limit=tol * e_lab,
                                  polish=polish,
@@ -388,6 +386,8 @@ def implicit_step(
     # (MacLayout.velocity_scale)
     boosts = galilean_components(layout.periodic, walls)
     relative = layout.relative_to_mean(data, mass, boosts)
+    relative_speed = layout.velocity_scale(data, boosts)
+    lab_speed = float(np.max(np.abs(data), initial=0.0))
     polish = rigid_polish(layout, mass, rotation=closure == "strain_rate",
                           tol=float(np.sqrt(tol)) / h_min, frame=boosts)  # fmt: skip
     if closure == "paper":
@@ -411,6 +411,10 @@ def implicit_step(
     outer = 1
     if closure == "paper":
         v_prev = res.u
+        # the outer residual is relative to the flow's scale in the frame of its mean flow, as
+        # the stopping rule (the floor: the round-off of the lab frame's velocities)
+        data_norm = max(float(np.sqrt(np.sum(mass * relative**2))),
+                        1e3 * EPS * float(np.sqrt(np.sum(mass * data**2))), 1e-300)  # fmt: skip
         for _ in range(max_outer):
             outer += 1
             tol_g = certified_strain_error(res.gap_abs, float(mass.min()), h_min)
@@ -419,12 +423,8 @@ def implicit_step(
             coef = 0.5 * (coef + _paper_coefficient(layout, res.u, tol_g=tol_g))
             res, e_ref = solve(coef, res.dual)
             iterations += res.iterations
-            # relative to the flow's scale in the frame of its mean flow, as the stopping rule
-            # (the floor: the round-off of the lab frame's velocities)
             u_rel = layout.relative_to_mean(res.u, mass, boosts)
-            norm = max(float(np.sqrt(np.sum(mass * u_rel**2))),
-                       float(np.sqrt(np.sum(mass * relative**2))),
-                       1e3 * EPS * float(np.sqrt(np.sum(mass * data**2))), 1e-300)  # fmt: skip
+            norm = max(float(np.sqrt(np.sum(mass * u_rel**2))), data_norm)
             residual = float(np.sqrt(np.sum(mass * (res.u - v_prev) ** 2))) / norm
             v_prev = res.u
             if residual <= outer_tol or not res.converged:

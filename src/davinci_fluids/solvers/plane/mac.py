@@ -126,6 +126,11 @@ class MacLayout:
         """The unknown vector of full face arrays (wall entries dropped)."""
         return np.concatenate([u[self.free_u], w[self.free_w]])
 
+    @property
+    def component_slices(self) -> tuple[slice, slice]:
+        """The x- and y-velocity parts of the unknown vector ``[u_free, w_free]``."""
+        return slice(0, self.n_u), slice(self.n_u, None)
+
     def relative_to_mean(
         self, v: np.ndarray, mass: np.ndarray, components: tuple[bool, bool]
     ) -> np.ndarray:
@@ -135,8 +140,7 @@ class MacLayout:
         (:func:`~davinci_fluids.solvers.plane.implicit.galilean_components`).  Unselected
         components are returned as they are, bit for bit."""
         out = np.array(v, dtype=np.float64)
-        for part, selected in zip((slice(0, self.n_u), slice(self.n_u, None)), components,
-                                  strict=True):  # fmt: skip
+        for part, selected in zip(self.component_slices, components, strict=True):
             m = mass[part]
             if selected and m.size and m.sum() > 0:
                 out[part] -= float(np.sum(m * out[part]) / m.sum())
@@ -149,8 +153,7 @@ class MacLayout:
         relative to another, the same in every frame moving along that axis).  Both bound
         the velocity difference across a cell, which is what friction works on."""
         scale = 0.0
-        for part, selected in zip((slice(0, self.n_u), slice(self.n_u, None)), components,
-                                  strict=True):  # fmt: skip
+        for part, selected in zip(self.component_slices, components, strict=True):
             values = v[part]
             if values.size == 0:
                 continue
