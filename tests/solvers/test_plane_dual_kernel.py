@@ -93,18 +93,27 @@ def test_compiled_iterations_equal_the_python_twin(law, seed, count):
 def test_compiled_iterations_do_not_depend_on_the_threads():
     """The parallel loops compute each entry on one thread with a serial loop's operations:
     one thread and two give the same iterates, bit for bit."""
+
+    def run():
+        # a fresh problem each time: the stored energy's warm starts change as it runs
+        prob = _problem(*random_problem(11, "log"))
+        rng = np.random.default_rng(12)
+        q = prob.g.project(rng.normal(size=prob.K.range_shape) * 0.1)
+        z = prob.K.adjoint(q)
+        inner = compile_inner_loop(prob.m, prob.w, prob.K, prob.g)
+        return inner(60, 1.0, 1.0 / prob.lipschitz, q, q, z, z)
+
+    _assert_thread_independent(run)
+
+
+def _assert_thread_independent(run):
+    """``run()`` under one numba thread and under two gives the same iterates, bit for bit."""
     results = []
     before = numba.get_num_threads()
     try:
         for threads in (1, 2):
-            # a fresh problem each time: the stored energy's warm starts change as it runs
-            prob = _problem(*random_problem(11, "log"))
-            rng = np.random.default_rng(12)
-            q = prob.g.project(rng.normal(size=prob.K.range_shape) * 0.1)
-            z = prob.K.adjoint(q)
             numba.set_num_threads(threads)
-            inner = compile_inner_loop(prob.m, prob.w, prob.K, prob.g)
-            results.append(inner(60, 1.0, 1.0 / prob.lipschitz, q, q, z, z))
+            results.append(run())
     finally:
         numba.set_num_threads(before)
     for a, b in zip(results[0][:5], results[1][:5], strict=True):
@@ -163,3 +172,125 @@ def test_the_gram_bound_is_a_tight_upper_bound_of_the_dual_lipschitz_constant(se
     assert lam <= prob.lipschitz * (1 + 1e-12)
     assert prob.lipschitz <= schur
     assert prob.lipschitz == pytest.approx(_gram_bound(prob.K, mass))
+
+
+# --------------------------------------------------------------- the strain stencil (MAC grids)
+LAYOUTS = [(nx, ny, px, py) for nx in (1, 2, 5) for ny in (1, 3, 4)
+           for px in (False, True) for py in (False, True)]  # fmt: skip
+
+
+@pytest.mark.parametrize(("nx", "ny", "px", "py"), LAYOUTS)
+def test_the_strain_stencil_products_equal_the_matrix(nx, ny, px, py):
+    """The compiled loop's matrix-free node groups: ``B u`` from the per-cell D_xx, D_yy and
+    per-node shear, and ``Bᵀq`` from per-cell sums, equal the CSR matrix's products (the
+    readable twin) to round-off on walled, periodic and degenerate (one-cell) grids."""
+    from davinci_fluids.solvers.plane._dual_kernel import _strain_adjoint, _strain_rates
+    from davinci_fluids.solvers.plane.mac import MacLayout, StrainOperator
+
+    layout = MacLayout(nx, ny, 0.3, 0.2, (px, py))
+    op = StrainOperator(layout, 1.7)
+    st = op.stencil
+    rng = np.random.default_rng(nx * 100 + ny * 10 + 2 * px + py)
+    u = rng.normal(size=layout.n_unknowns)
+    nodes = st.node_cells.shape[0]
+    dxx, dyy, shear = np.empty(nx * ny), np.empty(nx * ny), np.empty(nodes)
+    _strain_rates(u, st.cell_faces, st.inv_h, st.shear_faces, st.shear_coef, dxx, dyy, shear)
+    # the groups as the kernel assembles them (_dual_step, kind STRAIN)
+    cells = st.node_cells
+    weight = st.node_weight[:, None]
+    got = np.concatenate([1.7 * shear[:, None],
+                          np.where(cells >= 0, 1.7 * (weight * dxx[np.maximum(cells, 0)]), 0.0),
+                          np.where(cells >= 0, 1.7 * (weight * dyy[np.maximum(cells, 0)]), 0.0)],
+                         axis=1)  # fmt: skip
+    ref = op.apply(u)
+    scale = max(float(np.max(np.abs(ref), initial=0.0)), 1e-300)
+    np.testing.assert_allclose(got, ref, rtol=0, atol=4e-15 * scale)
+    q = rng.normal(size=nodes * 9)
+    z = np.zeros(layout.n_unknowns)
+    _strain_adjoint(q, 0, 1.7, st.cell_slot, st.cell_weight, st.face_cells, st.face_sign,
+                    st.face_nodes, st.face_node_coef, st.inv_h, st.n_u, np.empty(nx * ny),
+                    np.empty(nx * ny), np.empty(nodes), z)  # fmt: skip
+    ref_t = op.adjoint(q)
+    scale = max(float(np.max(np.abs(ref_t), initial=0.0)), 1e-300)
+    np.testing.assert_allclose(z, ref_t, rtol=0, atol=4e-14 * scale)
+
+
+def _captured_plane_problem(walls: str, gravity=(0.0, 0.0)):
+    """The certified solve of a plane implicit step (MAC operators: divergence, strain-rate
+    node groups, frictional walls), captured with a dual state from its iterations."""
+    from plane_helpers import plane_solver, run_plane, walls_of
+
+    import davinci_fluids.solvers.plane.implicit as implicit
+    from davinci_fluids.model.boundary import Wall
+
+    captured = {}
+
+    def capture(mass, data, K, g):
+        captured.setdefault("problem", (mass, data, K, g))
+        return None  # the Python loop: the twin itself runs the solve
+
+    sides = {}
+    if walls == "shear":
+        sides = {s: Wall(type="frictional", friction=0.4, velocity=v, side=s)
+                 for s, v in (("bottom", -0.5), ("top", 0.5))}  # fmt: skip
+    solver = plane_solver((7, 6), walls=walls_of(walls, **sides), friction=0.3,
+                          gravity=gravity, tolerance=1e-8)  # fmt: skip
+    original = implicit.compile_inner_loop
+    implicit.compile_inner_loop = capture
+    try:
+        run_plane(solver, ["sin(6.28*y)", "0.5*cos(6.28*x)"], t_end=0.02, dt=0.02, snapshots=2)
+    finally:
+        implicit.compile_inner_loop = original
+    return captured["problem"]
+
+
+@pytest.mark.parametrize(("walls", "gravity"), [("periodic", (0.0, 0.0)),
+                                                ("box", (0.0, -9.81)), ("shear", (0.0, 0.0))])  # fmt: skip
+def test_compiled_iterations_with_the_strain_stencil_equal_the_python_twin(walls, gravity):
+    """On the plane's own operators the compiled loop multiplies the node groups matrix-free
+    (kind STRAIN): from the same state, 50 compiled iterations give the twin's iterates to
+    round-off (the products' sums are ordered differently, so not bit for bit), and the
+    whole certified solve agrees within its certificates."""
+    from davinci_fluids.solvers.plane._dual_kernel import STRAIN
+
+    mass, data, K, g = _captured_plane_problem(walls, gravity)
+    prob = _Problem(mass, data, K, g)
+    inner = compile_inner_loop(prob.m, prob.w, prob.K, prob.g)
+    assert inner is not None and STRAIN in inner.kinds
+    rng = np.random.default_rng(5)
+    q = prob.g.project(rng.normal(size=prob.K.range_shape) * 1e-3)
+    z = prob.K.adjoint(q)
+    tau = 1.0 / prob.lipschitz
+    stored = g.functionals[0]
+    start = stored.t_state.copy()
+    py = _fista_iterations(prob, 50, 1.0, tau, q, q, z, z)
+    stored.t_state[:] = start
+    nb = inner(50, 1.0, tau, q, q, z, z)
+    assert nb[5] == py[5]
+    for a, b in zip(nb[:4], py[:4], strict=True):
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-11 * float(np.max(np.abs(b))))
+    runs = [solve_certified(mass, data, K, g, tol=1e-9, rescale=False, inner_loop=loop)
+            for loop in (None, compile_inner_loop)]  # fmt: skip
+    for r in runs:
+        assert r.converged, r.message
+    bound = sum(math.sqrt(2.0 * max(r.gap_abs, 0.0)) for r in runs)
+    assert math.sqrt(float(np.sum(mass * (runs[0].u - runs[1].u) ** 2))) <= bound + 1e-14
+
+
+@pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2, reason="numba has one thread here")
+def test_the_strain_stencil_iterations_do_not_depend_on_the_threads():
+    """The stencil's passes compute each entry on one thread in a fixed order: one thread and
+    two give the same iterates, bit for bit."""
+    mass, data, K, g = _captured_plane_problem("shear")
+    prob = _Problem(mass, data, K, g)
+    q = prob.g.project(np.random.default_rng(2).normal(size=prob.K.range_shape) * 1e-3)
+    z = prob.K.adjoint(q)
+    stored = g.functionals[0]
+    start = stored.t_state.copy()
+
+    def run():
+        stored.t_state[:] = start
+        inner = compile_inner_loop(prob.m, prob.w, prob.K, prob.g)
+        return inner(40, 1.0, 1.0 / prob.lipschitz, q, q, z, z)
+
+    _assert_thread_independent(run)

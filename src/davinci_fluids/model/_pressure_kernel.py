@@ -81,26 +81,53 @@ def enthalpy_t(t: float, law: np.ndarray) -> tuple[float, float]:
     return p0 * E * (n / (n - 1) + R), p0 * n * E * (1 + R)
 
 
-#: how ``_residual`` evaluates the logistic term: none (k = 0), ``expit`` of ±t (the cold
-#: solve), or s and 1 − s from one exponential (the warm-started solve)
-_PLAIN, _TWO_EXP, _ONE_EXP = 0, 1, 2
+#: how ``_residual`` evaluates the logistic term: none (k = 0) or ``expit`` of ±t (the cold
+#: solve); the warm-started solve has its own, ``_warm_residual``
+_PLAIN, _TWO_EXP = 0, 1
 
 
 @numba.njit(**_JIT)
 def _residual(t: float, z: float, k: float, law: np.ndarray, mode: int) -> tuple[float, float]:
     """``F = h(t) + k ρ_c s(t) − z`` and ``dF/dt``, the logistic term as ``mode`` says (the
-    NumPy twins' ``equation``, ``shifted_equation`` and ``warm_equation``)."""
+    NumPy twins' ``equation`` and ``shifted_equation``)."""
     h, dh = enthalpy_t(t, law)
     if mode == _PLAIN:
         return h - z, dh
     rc = law[2]
-    if mode == _TWO_EXP:
-        s, q = expit(t), expit(-t)
-    else:
-        e = math.exp(-t)
-        s = 1.0 / (1.0 + e)
-        q = 1.0 if math.isinf(e) else e * s
+    s, q = expit(t), expit(-t)
     return h + k * rc * s - z, dh + k * rc * s * q
+
+
+@numba.njit(**_JIT)
+def _warm_residual(t: float, z: float, k: float, law: np.ndarray) -> tuple:
+    """``(F, dF/dt, s, 1 − s)`` with the logistic term and its complement from one
+    exponential, ``E = e^(−t)``, ``s = 1/(1 + E)``, ``1 − s = E s`` (the warm solve)."""
+    h, dh = enthalpy_t(t, law)
+    rc = law[2]
+    e = math.exp(-t)
+    s = 1.0 / (1.0 + e)
+    q = 1.0 if math.isinf(e) else e * s
+    return h + k * rc * s - z, dh + k * rc * s * q, s, q
+
+
+@numba.njit(**_JIT)
+def _safeguarded_step(t: float, F: float, dF: float, lo: float, hi: float,
+                      last: float) -> tuple:  # fmt: skip
+    """One step of Numerical Recipes' ``rtsafe`` rule from ``t`` (``pressure._step``):
+    ``(new, lo, hi, bisect)``, the bracket narrowed by the sign of ``F``, and Newton's step
+    unless it leaves the bracket, is not finite or would not halve the step before last."""
+    a = t if F < 0 else lo
+    b = t if F > 0 else hi
+    newton = t - F / dF
+    bisect = (not math.isfinite(newton)) or newton <= a or newton >= b or (
+        abs(2.0 * F) > abs(last * dF))  # fmt: skip
+    if F == 0:
+        new = t
+    elif bisect:
+        new = 0.5 * (a + b)
+    else:
+        new = newton
+    return new, a, b, bisect
 
 
 @numba.njit(**_JIT)
@@ -112,23 +139,12 @@ def _newton(z: float, k: float, start: float, lower: float, upper: float, law: n
     last = hi - lo
     for _ in range(200):
         F, dF = _residual(t, z, k, law, mode)
-        a = t if F < 0 else lo
-        b = t if F > 0 else hi
-        lo, hi = a, b
-        newton = t - F / dF
-        bisect = (not math.isfinite(newton)) or newton <= a or newton >= b or (
-            abs(2.0 * F) > abs(last * dF))  # fmt: skip
-        if F == 0:
-            new = t
-        elif bisect:
-            new = 0.5 * (a + b)
-        else:
-            new = newton
+        new, lo, hi, _ = _safeguarded_step(t, F, dF, lo, hi, last)
         step = abs(new - t)
         last = step
         t = new
         tol = 4.0 * _EPS * max(1.0, abs(new))
-        if step <= tol or b - a <= tol or F == 0:
+        if step <= tol or hi - lo <= tol or F == 0:
             break
     return t
 
@@ -197,6 +213,55 @@ def solve_shifted(z: float, k: float, law: np.ndarray) -> float:
 
 
 @numba.njit(**_JIT)
+def curvature_bound(law: np.ndarray) -> float:
+    """``C`` with ``|F''| ≤ 2C F'`` for the warm equation ``F(t) = h(t) + k ρ_c s(t) − z``
+    of the law (``EquationOfState._curvature``): 1 for ``log`` (h linear in t,
+    ``|s''| ≤ s(1 − s)``), ``max(n, 1)`` for ``power`` (``h''/h' = n − 1 + R/(1 + R)``),
+    each twice the bound of ``|F''|/(2F')``, as a margin for the change of F' over a step."""
+    if law[0] == LOG:
+        return 1.0
+    return max(law[3], 1.0)
+
+
+@numba.njit(**_JIT)
+def _warm_newton(z: float, k: float, start: float, law: np.ndarray) -> tuple[float, float]:
+    """``EquationOfState._warm_newton`` for one element: ``(ρ, t)`` (see there)."""
+    rc = law[2]
+    curvature = curvature_bound(law)
+    t, lo, hi = _clip(start, law), law[4], law[5]
+    last = hi - lo
+    s = q = 0.0
+    delta = 0.0
+    t_eval = t
+    exact = True  # the iteration cap (not reached in practice): the density from t itself
+    for _ in range(200):
+        t_eval = t
+        F, dF, s, q = _warm_residual(t, z, k, law)
+        new, lo, hi, bisect = _safeguarded_step(t, F, dF, lo, hi, last)
+        step = abs(new - t)
+        last = step
+        delta = new - t
+        t = new
+        tol = 4.0 * _EPS * max(1.0, abs(new))
+        if step <= tol or hi - lo <= tol or F == 0:
+            exact = bisect and F != 0
+            break
+        # quadratic convergence: the error after a Newton step is at most about C step²
+        if (not bisect) and curvature * (step * step) <= tol:
+            exact = False
+            break
+    if exact:
+        rho = density_of_t(t, law)
+    elif t_eval > 0:
+        # the logistic terms of the last evaluation, moved by its step: ρ_c − ρ = ρ_c (1 − s)
+        # with d(1 − s)/dt = −s(1 − s); the neglected term is below δ²(1 − s) ~ ulps
+        rho = rc - rc * (q - s * q * delta)
+    else:
+        rho = rc * (s + s * q * delta)
+    return min(rho, law[6]), t
+
+
+@numba.njit(**_JIT)
 def solve_shifted_from(z: float, k: float, start: float, law: np.ndarray) -> tuple[float, float]:
     """``EquationOfState.solve_shifted_from`` for one element: ``(ρ, t)``, warm-started
     from the previous ``t`` unless ``start`` is NaN (or k is not positive)."""
@@ -206,8 +271,7 @@ def solve_shifted_from(z: float, k: float, start: float, law: np.ndarray) -> tup
         rc = law[2]
         t = math.log(rho / (rc - rho)) if rho > 0 else (-math.inf if rho == 0 else math.nan)
         return rho, t
-    t = _newton(z, k, _clip(start, law), law[4], law[5], law, _ONE_EXP)
-    return density_of_t(t, law), t
+    return _warm_newton(z, k, start, law)
 
 
 __all__ = ["LAW_PARAMETERS", "LOG", "POWER", "density_of_t", "enthalpy_t", "expit", "invert",

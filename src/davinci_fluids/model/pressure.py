@@ -129,23 +129,32 @@ def _newton(
             break
         tt = t[index]
         F, dF = fun(tt, index)
-        a = np.where(F < 0, tt, lo[index])
-        b = np.where(F > 0, tt, hi[index])
-        lo[index], hi[index] = a, b
-        newton = tt - F / dF
-        bisect = (
-            ~np.isfinite(newton)
-            | (newton <= a)
-            | (newton >= b)
-            | (np.abs(2.0 * F) > np.abs(last[index] * dF))
-        )
-        new = np.where(F == 0, tt, np.where(bisect, 0.5 * (a + b), newton))
+        new, a, b, _ = _step(tt, F, dF, lo, hi, last, index)
         step = np.abs(new - tt)
         last[index] = step
         t[index] = new
         tol = 4.0 * _EPS * np.maximum(1.0, np.abs(new))
         index = index[~((step <= tol) | (b - a <= tol) | (F == 0))]
     return t
+
+
+def _step(tt: np.ndarray, F: np.ndarray, dF: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+          last: np.ndarray, index: np.ndarray) -> tuple[np.ndarray, ...]:  # fmt: skip
+    """One safeguarded Newton step of the elements ``index`` at ``tt`` (:func:`_newton`'s
+    rule): narrows their brackets ``lo``/``hi`` in place by the sign of ``F`` and returns
+    ``(new, a, b, bisect)``, the new iterates, their brackets and where bisection was taken."""
+    a = np.where(F < 0, tt, lo[index])
+    b = np.where(F > 0, tt, hi[index])
+    lo[index], hi[index] = a, b
+    newton = tt - F / dF
+    bisect = (
+        ~np.isfinite(newton)
+        | (newton <= a)
+        | (newton >= b)
+        | (np.abs(2.0 * F) > np.abs(last[index] * dF))
+    )
+    new = np.where(F == 0, tt, np.where(bisect, 0.5 * (a + b), newton))
+    return new, a, b, bisect
 
 
 def _number(value: object, key: str, what: str) -> float:
@@ -413,24 +422,78 @@ class EquationOfState:
             with _quiet():
                 t[cold] = self._t_of_density(rho[cold])
         if todo.any():
-            rc = self.max_density
-            zs, ks = z[todo], k[todo]
-            lower = np.full(zs.shape, self._t_low)  # type: ignore[attr-defined]
-            upper = np.full(zs.shape, self._t_high)  # type: ignore[attr-defined]
-
-            def warm_equation(tt: np.ndarray, index: np.ndarray) -> tuple:
-                h, dh = self._enthalpy_t(tt)
-                e = np.exp(-tt)
-                s = 1.0 / (1.0 + e)
-                q = np.where(np.isinf(e), 1.0, e * s)
-                kk = ks[index]
-                return h + kk * rc * s - zs[index], dh + kk * rc * s * q
-
             with _quiet():
-                tt = _newton(warm_equation, self._clip_t(start[todo]), lower, upper)
-                t[todo] = tt
-                rho[todo] = self._density_of_t(tt)
+                rho[todo], t[todo] = self._warm_newton(z[todo], k[todo], start[todo])
         return rho.reshape(shape), t.reshape(shape)
+
+    def _curvature(self) -> float:
+        """``C`` with ``|F''| ≤ 2C F'`` for the warm equation ``F = h(t) + k ρ_c s(t) − z``:
+        1 for ``log`` (h linear in t, ``|s''| ≤ s(1 − s)``), ``max(n, 1)`` for ``power``
+        (``h''/h' = n − 1 + R/(1 + R)``): twice the bound of ``|F''|/(2F')``, a margin for the
+        change of F' over one step.  An ``expression`` law (splines) has no such bound: ∞,
+        so its iteration keeps the confirming step."""
+        if self.law == "log":
+            return 1.0
+        if self.law == "power":
+            return max(float(self.exponent), 1.0)
+        return math.inf
+
+    def _warm_newton(self, z: np.ndarray, k: np.ndarray,
+                     start: np.ndarray) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+        """The safeguarded Newton iteration of :func:`_newton` on the warm equation, from
+        ``start`` with the whole range ``[t_low, t_high]`` as its bracket: ``(ρ, t)``.
+
+        Two things make it cheaper than :func:`_newton` with the same stopping test.  It also
+        stops after a Newton step whose size ``δ`` has ``C δ² ≤ 4 eps max(1, |t|)``
+        (:meth:`_curvature`): the error left after such a step is below that, so the step that
+        would confirm it is not taken (half the cells of the plane's dual loop needed it).  And
+        the density comes from the last evaluation's logistic terms moved by its step,
+        ``ρ_c (s + s(1 − s) δ)`` (for t > 0, ``ρ_c − ρ_c ((1 − s) − s(1 − s) δ)``), whose
+        neglected term is ``O(δ²)``: no exponential of its own, unless the iteration ended on
+        a bisection.  The compiled twin is
+        :func:`davinci_fluids.model._pressure_kernel._warm_newton`.
+        """
+        rc = self.max_density
+        curvature = self._curvature()
+        t = self._clip_t(start)
+        lo = np.full(t.shape, self._t_low)  # type: ignore[attr-defined]
+        hi = np.full(t.shape, self._t_high)  # type: ignore[attr-defined]
+        last = hi - lo
+        rho = np.full(t.shape, np.nan)
+        index = np.arange(t.size)
+        for _ in range(200):
+            if index.size == 0:
+                break
+            tt = t[index]
+            h, dh = self._enthalpy_t(tt)
+            e = np.exp(-tt)
+            s = 1.0 / (1.0 + e)
+            q = np.where(np.isinf(e), 1.0, e * s)
+            kk = k[index]
+            F = h + kk * rc * s - z[index]
+            dF = dh + kk * rc * s * q
+            new, a, b, bisect = _step(tt, F, dF, lo, hi, last, index)
+            step = np.abs(new - tt)
+            last[index] = step
+            delta = new - tt
+            t[index] = new
+            tol = 4.0 * _EPS * np.maximum(1.0, np.abs(new))
+            converged = (step <= tol) | (b - a <= tol) | (F == 0)
+            done = converged | (~bisect & (curvature * (step * step) <= tol))
+            # the density from this evaluation where the iteration ends on a Newton step (or
+            # at the root); after a bisection, from t itself
+            moved = done & ~(converged & bisect & (F != 0))
+            rho[index[moved]] = np.where(
+                tt[moved] > 0,
+                rc - rc * (q[moved] - s[moved] * q[moved] * delta[moved]),
+                rc * (s[moved] + s[moved] * q[moved] * delta[moved]),
+            )
+            exact = done & ~moved
+            rho[index[exact]] = self._density_of_t(new[exact])
+            index = index[~done]
+        if index.size:  # the iteration cap (not reached in practice): from t itself
+            rho[index] = self._density_of_t(t[index])
+        return np.minimum(rho, self._rho_top), t  # type: ignore[attr-defined]
 
     def conjugate(self, p: ArrayLike) -> Values:
         """The Legendre–Fenchel conjugate ``W*(p) = sup_ρ (ρ p − W(ρ))`` [Pa].

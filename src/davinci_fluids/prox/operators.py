@@ -628,6 +628,17 @@ class Functional:
         """Projection onto the domain of ``f*`` (the dual feasible set)."""
         raise NotImplementedError
 
+    def gap_terms(self, y: np.ndarray, q: np.ndarray) -> tuple[float, float, float, float]:
+        """``(f(y), f*(q), f(y) + f*(q) − <y, q>, sensitivity(|y|))`` in one call: what one gap
+        evaluation of the certified driver needs of ``f`` at the pair ``(y, q)``.
+
+        The default calls the four methods; a functional whose methods share work (the group
+        norms of ``y``, the feasibility of ``q``, an equation of state's energy) overrides it
+        with the same operations done once, so that the four numbers are bit for bit those of
+        the separate calls (``tests/prox/test_operators.py``)."""
+        return (self(y), self.conjugate(q), self.fenchel_young(y, q),
+                self.sensitivity(np.abs(y)))  # fmt: skip
+
     def sensitivity(self, z: np.ndarray) -> float:
         """A bound of ``|f(y + δ) − f(y)|`` over ``|δ| ≤ z`` (entrywise), plus the round-off
         scale of the evaluation itself."""
@@ -748,6 +759,18 @@ class GroupNorm(Functional):
         inner = np.sum(y * q, axis=axes) if axes else y * q
         return float(np.sum(np.maximum(self._w(n.shape) * n - inner, 0.0)))
 
+    def gap_terms(self, y, q):
+        # one set of norms of y (‖|y|‖ = ‖y‖ exactly, so sensitivity(|y|) = f(y)) and one
+        # feasibility test of q, for what the separate calls computed three and two times
+        y = np.asarray(y, dtype=np.float64)
+        n, axes = self._norms(y)
+        w = self._w(n.shape)
+        value = float(np.sum(w * n))
+        if not self._feasible(q):
+            return value, np.inf, np.inf, value
+        inner = np.sum(y * q, axis=axes) if axes else y * q
+        return value, 0.0, float(np.sum(np.maximum(w * n - inner, 0.0))), value
+
     def sensitivity(self, z):
         return self(np.abs(z))
 
@@ -809,6 +832,8 @@ class WallTerm(GroupNorm):
 
     def fenchel_young(self, y, q):
         return super().fenchel_young(np.asarray(y, dtype=np.float64) - self.value, q)
+
+    gap_terms = Functional.gap_terms  # the shifted methods above, one by one
 
     def sensitivity(self, z):
         # the shift y − V rounds at the scale of |V| too
@@ -930,6 +955,12 @@ class SeparableSum(Functional):
     def sensitivity(self, z):
         return float(sum(f.sensitivity(p) for f, p in zip(self.functionals, self._split(z),
                                                           strict=True)))  # fmt: skip
+
+    def gap_terms(self, y, q):
+        terms = [f.gap_terms(a, b) for f, a, b in
+                 zip(self.functionals, self._split(y), self._split(q), strict=True)]  # fmt: skip
+        # each total summed as the separate methods sum it (Python's sum, block order)
+        return tuple(float(sum(t[k] for t in terms)) for k in range(4))
 
     def offset_magnitude(self):
         return max((f.offset_magnitude() for f in self.functionals), default=0.0)

@@ -194,9 +194,11 @@ class _Problem:
         """``u(q) = w − M⁻¹ Kᵀq`` from ``z = Kᵀq``."""
         return self.w - z / self.m
 
-    def dual_value(self, q: np.ndarray, z: np.ndarray) -> float:
-        """``D(q) = <w, z> − ½‖z‖²_{M⁻¹} − g*(q)`` with ``z = Kᵀq``, ``q`` feasible."""
-        return float(np.sum(self.w * z) - 0.5 * np.sum(z * z / self.m)) - self.g.conjugate(q)
+    def dual_value(self, q: np.ndarray, z: np.ndarray, conjugate: float | None = None) -> float:
+        """``D(q) = <w, z> − ½‖z‖²_{M⁻¹} − g*(q)`` with ``z = Kᵀq``, ``q`` feasible
+        (``conjugate``: ``g*(q)`` when it is already known)."""
+        g_conj = self.g.conjugate(q) if conjugate is None else conjugate
+        return float(np.sum(self.w * z) - 0.5 * np.sum(z * z / self.m)) - g_conj
 
     def evaluate(self, u: np.ndarray, q: np.ndarray, z: np.ndarray) -> _Eval:
         r"""Gap of the pair ``(u, q)`` (``q`` feasible, ``z = Kᵀq``):
@@ -205,15 +207,15 @@ class _Problem:
         y = self.K.apply(u)
         du = u - self.primal_of(z)
         dist = 0.5 * float(np.sum(m * du * du))
-        fy = self.g.fenchel_young(y, q)
+        g_y, g_conj, fy, sens_y = self.g.gap_terms(y, q)
         d = u - w
         fid = 0.5 * float(np.sum(m * d * d))
-        primal = fid + self.g(y)
-        dual = self.dual_value(q, z)
+        primal = fid + g_y
+        dual = self.dual_value(q, z, g_conj)
         # round-off: y = fl(Ku) is off by ≲ n·eps·|K||u| (the Fenchel–Young terms move by the
         # sensitivity of g to that), their own evaluation rounds at the scale of g(|y|), and
         # u(q) is off by eps(|w| + |δz|/m) with ‖δz‖ ≲ eps‖K‖‖q‖
-        sens = self.g.sensitivity(self.K.apply_abs(u)) + self.g.sensitivity(np.abs(y))
+        sens = self.g.sensitivity(self.K.apply_abs(u)) + sens_y
         qn2 = float(np.sum(q * q))
         rounding = (
             8.0 * _EPS * sens

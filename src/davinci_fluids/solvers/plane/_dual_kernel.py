@@ -56,6 +56,9 @@ from davinci_fluids.model import _pressure_kernel as PK
 
 #: block kinds of a dual vector, by the names ``compiled_block`` gives them
 STORED, BALL, WALL = 1, 2, 3
+#: a ball block whose rows are the plane's strain-rate node groups, multiplied matrix-free from
+#: the grid's stencil (:class:`~davinci_fluids.solvers.plane.mac.StrainStencil`)
+STRAIN = 4
 _KINDS = {"stored": STORED, "ball": BALL, "wall": WALL}
 _JIT = {"cache": True, "nogil": True, "error_model": "numpy"}
 #: the loops whose entries are independent run over numba's threads (module docstring)
@@ -135,16 +138,6 @@ def pairwise_sum(a: np.ndarray, lo: int, n: int) -> float:
 
 
 @numba.njit(**_PJIT)
-def _csr_apply(indptr, indices, data, x, out):
-    """``out = A x`` row by row, as SciPy's ``csr_matvec``."""
-    for i in numba.prange(indptr.size - 1):
-        s = 0.0
-        for jj in range(indptr[i], indptr[i + 1]):
-            s += data[jj] * x[indices[jj]]
-        out[i] = s
-
-
-@numba.njit(**_PJIT)
 def _stacked_adjoint(t_ptr, t_idx, t_val, t_base, block_lo, q, out):
     """``out = Σ_b K_bᵀ q_b``: each block's transpose product row by row, the blocks added in
     stack order (``Stacked.adjoint``).  ``t_ptr[b]`` is block b's transposed CSR row pointer
@@ -162,16 +155,138 @@ def _stacked_adjoint(t_ptr, t_idx, t_val, t_base, block_lo, q, out):
         out[j] = acc
 
 
-@numba.njit(**_PJIT)
-def _prox_blocks(v, tau, kinds, block_lo, block_hi, group, radius, value, rho, phi,
-                 stored, law, t_state, out, scratch):  # fmt: skip
-    """``out = prox_{τ g*}(v)`` block by block (each block's ``proxdual``).
+@numba.njit(**_JIT)
+def _row_dot(k_ptr, k_idx, k_val, x, i):
+    """Row ``i`` of the CSR matrix times ``x``, summed as SciPy's ``csr_matvec`` does."""
+    s = 0.0
+    for jj in range(k_ptr[i], k_ptr[i + 1]):
+        s += k_val[jj] * x[k_idx[jj]]
+    return s
 
-    ``radius``/``value`` are indexed like the dual (a ball's radius at the first entry of
-    its group); ``rho``/``phi`` per entry of the stored block; ``stored = [area, α]``;
-    ``t_state`` the stored block's warm starts, read and updated (``StoredEnergy.t_state``);
-    ``scratch`` a vector like ``v`` for the balls' squared entries (each group its own slice,
-    so that the groups can run on different threads).
+
+@numba.njit(**_JIT)
+def _squares_leaf(a: np.ndarray, lo: int, n: int) -> float:
+    """``_pairwise_leaf`` of the squares ``a[lo:lo + n]**2`` without storing them: NumPy's
+    sum of one block of at most 128 entries, each squared as it is read."""
+    if n < 8:
+        s = 0.0
+        if n > 0:
+            s = a[lo] * a[lo]
+            for i in range(1, n):
+                s += a[lo + i] * a[lo + i]
+        return s
+    r0, r1 = a[lo] * a[lo], a[lo + 1] * a[lo + 1]
+    r2, r3 = a[lo + 2] * a[lo + 2], a[lo + 3] * a[lo + 3]
+    r4, r5 = a[lo + 4] * a[lo + 4], a[lo + 5] * a[lo + 5]
+    r6, r7 = a[lo + 6] * a[lo + 6], a[lo + 7] * a[lo + 7]
+    i = 8
+    while i < n - (n % 8):
+        r0 += a[lo + i] * a[lo + i]
+        r1 += a[lo + i + 1] * a[lo + i + 1]
+        r2 += a[lo + i + 2] * a[lo + i + 2]
+        r3 += a[lo + i + 3] * a[lo + i + 3]
+        r4 += a[lo + i + 4] * a[lo + i + 4]
+        r5 += a[lo + i + 5] * a[lo + i + 5]
+        r6 += a[lo + i + 6] * a[lo + i + 6]
+        r7 += a[lo + i + 7] * a[lo + i + 7]
+        i += 8
+    s = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    while i < n:
+        s += a[lo + i] * a[lo + i]
+        i += 1
+    return s
+
+
+@numba.njit(**_PJIT)
+def _strain_rates(u, cell_faces, inv_h, shear_faces, shear_coef, dxx, dyy, shear):
+    """The strain rates of ``u`` that the node groups repeat: ``D_xx``, ``D_yy`` once per cell
+    and ``√2 D_xy`` once per node (:class:`~davinci_fluids.solvers.plane.mac.StrainStencil`;
+    a wall face, index −1, has velocity 0)."""
+    for c in numba.prange(dxx.size):
+        f = cell_faces[c]
+        hi = u[f[0]] if f[0] >= 0 else 0.0
+        lo = u[f[1]] if f[1] >= 0 else 0.0
+        dxx[c] = (hi - lo) * inv_h[0]
+        hi = u[f[2]] if f[2] >= 0 else 0.0
+        lo = u[f[3]] if f[3] >= 0 else 0.0
+        dyy[c] = (hi - lo) * inv_h[1]
+    for n in numba.prange(shear.size):
+        s = 0.0
+        for t in range(4):
+            f = shear_faces[n, t]
+            if f >= 0:
+                s += shear_coef[n, t] * u[f]
+        shear[n] = s
+
+
+@numba.njit(**_PJIT)
+def _strain_adjoint(q, lo, factor, cell_slot, cell_weight, face_cells, face_sign, face_nodes,
+                    face_node_coef, inv_h, n_u, axx, ayy, ash, z):  # fmt: skip
+    """``z += (factor × B)ᵀ q_B`` for the node groups ``q_B = q[lo:]``: each cell's weighted
+    sum of its D_xx and D_yy components over its four nodes, each node's shear component,
+    then per unknown its two cells (signed, over h) and its two shear nodes."""
+    for c in numba.prange(axx.size):
+        sxx = 0.0
+        syy = 0.0
+        for r in range(4):
+            slot = cell_slot[c, r]
+            if slot >= 0:
+                sxx += cell_weight[c, r] * q[lo + slot]
+                syy += cell_weight[c, r] * q[lo + slot + 4]
+        axx[c] = factor * sxx
+        ayy[c] = factor * syy
+    for n in numba.prange(ash.size):
+        ash[n] = factor * q[lo + n * 9]
+    for j in numba.prange(z.size):
+        along_x = j < n_u
+        diag = axx if along_x else ayy
+        s = 0.0
+        for k in range(2):
+            c = face_cells[j, k]
+            if c >= 0:
+                s += face_sign[j, k] * diag[c]
+        s *= inv_h[0] if along_x else inv_h[1]
+        for k in range(2):
+            n = face_nodes[j, k]
+            if n >= 0:
+                s += face_node_coef[j, k] * ash[n]
+        z[j] += s
+
+
+@numba.njit(**_JIT)
+def _project_group(q, q_old, q_new, prod, beta, w, c, g):
+    """Project the group ``q_new[c:c + g]`` onto the ball of radius ``w`` (its squared norm
+    summed by NumPy's pairwise rule) and store the restart test's terms in ``prod``."""
+    if g <= _PW_BLOCK:
+        n = math.sqrt(_squares_leaf(q_new, c, g))
+    else:  # a long group: its squares in prod (overwritten below), summed pairwise
+        for k in range(g):
+            prod[c + k] = q_new[c + k] * q_new[c + k]
+        n = math.sqrt(pairwise_sum(prod, c, g))
+    scale = w / (n if n > 0 else 1.0) if n > w else 1.0
+    for k in range(g):
+        i = c + k
+        out = q_new[i] * scale
+        q_new[i] = out
+        y = q[i] + beta * (q[i] - q_old[i])
+        prod[i] = (y - out) * (out - q[i])
+
+
+@numba.njit(**_PJIT)
+def _dual_step(beta, tau, u, k_ptr, k_idx, k_val, kinds, block_lo, block_hi, group, radius,
+               value, rho, phi, stored, law, t_state, q, q_old, q_new, prod, factor, dxx, dyy,
+               shear, node_cells, node_weight):  # fmt: skip
+    """The dual half of one iteration, fused group by group: for every entry ``i``, the
+    extrapolation ``y_i = q_i + β(q_i − q_old_i)``, the gradient step
+    ``v_i = y_i + τ (K u)_i`` (its CSR row), then each block's ``prox_{τg*}`` on its group
+    into ``q_new``, and the restart test's terms ``prod_i = (y_i − q_new_i)(q_new_i − q_i)``.
+
+    The operations and their order are the twin's (``_fista_iterations`` with the blocks'
+    ``proxdual``); only the intermediate vectors are not stored (``y_i`` is recomputed, bit
+    for bit the same).  ``radius``/``value`` are indexed like the dual (a ball's radius at
+    the first entry of its group); ``rho``/``phi`` per entry of the stored block;
+    ``stored = [area, α]``; ``t_state`` the stored block's warm starts, read and updated
+    (``StoredEnergy.t_state``).
     """
     for b in range(kinds.size):
         lo, hi = block_lo[b], block_hi[b]
@@ -180,78 +295,112 @@ def _prox_blocks(v, tau, kinds, block_lo, block_hi, group, radius, value, rho, p
             area, a = stored[0], stored[1]
             sigma = tau * a * a
             for i in numba.prange(lo, hi):
-                Y = v[i] * a
+                y = q[i] + beta * (q[i] - q_old[i])
+                v = y + tau * _row_dot(k_ptr, k_idx, k_val, u, i)
+                Y = v * a
                 z = (sigma * rho[i] - Y) / area - phi[i]
                 r, t = PK.solve_shifted_from(z, sigma / area, t_state[i - lo], law)
                 t_state[i - lo] = t
                 Q = Y - sigma * (rho[i] - r)
-                out[i] = Q / a
+                out = Q / a
+                q_new[i] = out
+                prod[i] = (y - out) * (out - q[i])
+        elif kind == STRAIN:
+            f = factor[b]
+            for n in numba.prange((hi - lo) // 9):
+                c = lo + n * 9
+                y = q[c] + beta * (q[c] - q_old[c])
+                q_new[c] = y + tau * (f * shear[n])
+                wn = node_weight[n]
+                for p in range(4):
+                    cell = node_cells[n, p]
+                    kxx = f * (wn * dxx[cell]) if cell >= 0 else 0.0
+                    kyy = f * (wn * dyy[cell]) if cell >= 0 else 0.0
+                    i = c + 1 + p
+                    y = q[i] + beta * (q[i] - q_old[i])
+                    q_new[i] = y + tau * kxx
+                    i = c + 5 + p
+                    y = q[i] + beta * (q[i] - q_old[i])
+                    q_new[i] = y + tau * kyy
+                _project_group(q, q_old, q_new, prod, beta, radius[c], c, 9)
         elif kind == BALL:
             g = group[b]
             for cg in numba.prange((hi - lo) // g):
                 c = lo + cg * g
                 for k in range(g):
-                    scratch[c + k] = v[c + k] * v[c + k]
-                n = pairwise_sum(scratch, c, g)
-                n = math.sqrt(n)
-                w = radius[c]
-                scale = w / (n if n > 0 else 1.0) if n > w else 1.0
-                for k in range(g):
-                    out[c + k] = v[c + k] * scale
+                    i = c + k
+                    y = q[i] + beta * (q[i] - q_old[i])
+                    q_new[i] = y + tau * _row_dot(k_ptr, k_idx, k_val, u, i)
+                _project_group(q, q_old, q_new, prod, beta, radius[c], c, g)
         else:  # WALL: project y − τV onto [−c, c]
             for i in range(lo, hi):
-                y = v[i] - tau * value[i]
+                yq = q[i] + beta * (q[i] - q_old[i])
+                v = yq + tau * _row_dot(k_ptr, k_idx, k_val, u, i)
+                y = v - tau * value[i]
                 n = abs(y)
                 w = radius[i]
                 scale = w / (n if n > 0 else 1.0) if n > w else 1.0
-                out[i] = y * scale
+                out = y * scale
+                q_new[i] = out
+                prod[i] = (yq - out) * (out - q[i])
 
 
 @numba.njit(**_PJIT)
 def fista_iterations(count, t, tau, m, w, k_ptr, k_idx, k_val, t_ptr, t_idx, t_val, t_base,
                      kinds, block_lo, block_hi, group, radius, value, rho, phi, stored, law,
-                     t_state, q, q_old, z, z_old):  # fmt: skip
+                     t_state, q, q_old, z, z_old, factor, strain_block, cell_faces, inv_h,
+                     shear_faces, shear_coef, node_cells, node_weight, cell_slot, cell_weight,
+                     face_cells, face_sign, face_nodes, face_node_coef, n_u):  # fmt: skip
     """``count`` FISTA iterations with gradient restart on the dual (``_fista_iterations``),
-    updating ``q, q_old, z = Kᵀq, z_old`` in place; returns ``(t, restarts)``."""
+    updating ``q, q_old, z = Kᵀq, z_old`` in place; returns ``(t, restarts)``.
+
+    Per iteration: the primal ``u(y) = w − (Kᵀy)/m`` (one pass over the faces), the fused dual
+    step (:func:`_dual_step`), ``Kᵀq⁺`` and the restart test.  The iterates rotate through
+    three buffers instead of being copied (``q_old ← q ← q⁺``).  ``strain_block`` (−1: none)
+    is the block whose products come from the stencil tables that follow it
+    (:class:`~davinci_fluids.solvers.plane.mac.StrainStencil`), ``factor`` its scale."""
     nq = q.size
     nu = z.size
-    zy = np.empty(nu)
     u = np.empty(nu)
-    y = np.empty(nq)
-    ku = np.empty(nq)
-    q_new = np.empty(nq)
-    z_new = np.empty(nu)
     prod = np.empty(nq)
-    scratch = np.empty(nq)
+    ncell = cell_faces.shape[0]
+    dxx, dyy = np.empty(ncell), np.empty(ncell)
+    axx, ayy = np.empty(ncell), np.empty(ncell)
+    shear, ash = np.empty(node_cells.shape[0]), np.empty(node_cells.shape[0])
+    strain_lo = block_lo[strain_block] if strain_block >= 0 else 0
+    strain_factor = factor[strain_block] if strain_block >= 0 else 0.0
+    # the current, previous and next iterates (dual and primal images) rotate through these
+    qa, qb, qc = q.copy(), q_old.copy(), np.empty(nq)
+    za, zb, zc = z.copy(), z_old.copy(), np.empty(nu)
     restarts = 0
     for _ in range(count):
         t_new = 0.5 * (1.0 + math.sqrt(1.0 + 4.0 * t * t))
         beta = (t - 1.0) / t_new
         for j in numba.prange(nu):
-            zy[j] = z[j] + beta * (z[j] - z_old[j])
-            u[j] = w[j] - zy[j] / m[j]
-        for i in numba.prange(nq):
-            y[i] = q[i] + beta * (q[i] - q_old[i])
-        _csr_apply(k_ptr, k_idx, k_val, u, ku)
-        for i in numba.prange(nq):
-            ku[i] = y[i] + tau * ku[i]
-        _prox_blocks(ku, tau, kinds, block_lo, block_hi, group, radius, value, rho, phi,
-                     stored, law, t_state, q_new, scratch)  # fmt: skip
-        _stacked_adjoint(t_ptr, t_idx, t_val, t_base, block_lo, q_new, z_new)
-        for i in numba.prange(nq):
-            prod[i] = (y[i] - q_new[i]) * (q_new[i] - q[i])
+            zy = za[j] + beta * (za[j] - zb[j])
+            u[j] = w[j] - zy / m[j]
+        if strain_block >= 0:
+            _strain_rates(u, cell_faces, inv_h, shear_faces, shear_coef, dxx, dyy, shear)
+        _dual_step(beta, tau, u, k_ptr, k_idx, k_val, kinds, block_lo, block_hi, group,
+                   radius, value, rho, phi, stored, law, t_state, qa, qb, qc, prod, factor,
+                   dxx, dyy, shear, node_cells, node_weight)  # fmt: skip
+        _stacked_adjoint(t_ptr, t_idx, t_val, t_base, block_lo, qc, zc)
+        if strain_block >= 0:
+            _strain_adjoint(qc, strain_lo, strain_factor, cell_slot, cell_weight, face_cells,
+                            face_sign, face_nodes, face_node_coef, inv_h, n_u, axx, ayy, ash,
+                            zc)  # fmt: skip
         restart = pairwise_sum(prod, 0, nq) > 0.0
-        for i in numba.prange(nq):
-            q_old[i] = q[i]
-            q[i] = q_new[i]
-        for j in numba.prange(nu):
-            z_old[j] = z[j]
-            z[j] = z_new[j]
+        qa, qb, qc = qc, qa, qb
+        za, zb, zc = zc, za, zb
         if restart:
             t = 1.0
             restarts += 1
         else:
             t = t_new
+    q[:] = qa
+    q_old[:] = qb
+    z[:] = za
+    z_old[:] = zb
     return t, restarts
 
 
@@ -259,7 +408,7 @@ class CompiledInnerLoop:
     """The packed arrays of one problem and a call that runs ``count`` iterations of its
     compiled FISTA loop (:func:`fista_iterations`); built by :func:`compile_inner_loop`."""
 
-    def __init__(self, mass, data, blocks, transposes, functionals, shapes):
+    def __init__(self, mass, data, blocks, transposes, functionals, shapes, operators):
         nu = int(np.asarray(data).size)
         self.m = np.ascontiguousarray(
             np.broadcast_to(mass, np.shape(data)), dtype=np.float64
@@ -268,6 +417,19 @@ class CompiledInnerLoop:
         sizes = [int(np.prod(s)) for s in shapes]
         lo = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
         nq = int(lo[-1])
+        # a block with a stencil is multiplied matrix-free: its rows in the packed CSR stay
+        # empty
+        stencils = [getattr(op, "stencil", None) for op in operators]
+        self.strain_block = -1
+        for b, st in enumerate(stencils):
+            if st is not None and self.strain_block < 0 and functionals[b][0] == "ball":
+                self.strain_block = b
+        if self.strain_block >= 0:
+            b = self.strain_block
+            blocks = list(blocks)
+            transposes = list(transposes)
+            blocks[b] = sp.csr_matrix(blocks[b].shape)
+            transposes[b] = sp.csr_matrix(transposes[b].shape)
         k = sp.vstack(blocks, format="csr")
         # 32-bit indices where SciPy has them: the products are bound by memory traffic
         index = np.int32 if max(k.shape) < 2**31 - 1 and k.nnz < 2**31 - 1 else np.int64
@@ -308,6 +470,23 @@ class CompiledInnerLoop:
                 self.rho[a:c] = rho
                 self.phi[a:c] = phi
                 self.stored[:] = (area, alpha)
+        self.factor = np.zeros(len(blocks))
+        st = stencils[self.strain_block] if self.strain_block >= 0 else None
+        if st is not None:
+            self.kinds[self.strain_block] = STRAIN
+            self.factor[self.strain_block] = operators[self.strain_block].factor
+            if int(st.face_cells.shape[0]) != nu:
+                raise ValueError("the strain stencil does not match the unknowns")
+        empty_i = np.zeros((0, 4), dtype=np.int64)
+        self.stencil_arrays = (
+            (st.cell_faces, st.inv_h, st.shear_faces, st.shear_coef, st.node_cells,
+             st.node_weight, st.cell_slot, st.cell_weight, st.face_cells, st.face_sign,
+             st.face_nodes, st.face_node_coef, int(st.n_u))
+            if st is not None else
+            (empty_i, np.ones(2), empty_i, np.zeros((0, 4)), empty_i, np.zeros(0), empty_i,
+             np.zeros((0, 4)), np.zeros((0, 2), dtype=np.int64), np.zeros((0, 2)),
+             np.zeros((0, 2), dtype=np.int64), np.zeros((0, 2)), 0)
+        )  # fmt: skip
         self.shape_u = np.shape(data)
         self.nu = nu
 
@@ -321,7 +500,8 @@ class CompiledInnerLoop:
             int(count), float(t), float(tau), self.m, self.w, self.k_ptr, self.k_idx,
             self.k_val, self.t_ptr, self.t_idx, self.t_val, self.t_base, self.kinds,
             self.block_lo, self.block_hi, self.group, self.radius, self.value, self.rho,
-            self.phi, self.stored, self.law, self.t_state, q, q_old, z, z_old,
+            self.phi, self.stored, self.law, self.t_state, q, q_old, z, z_old, self.factor,
+            self.strain_block, *self.stencil_arrays,
         )  # fmt: skip
         return (
             q.reshape(shape_q),
@@ -359,8 +539,8 @@ def compile_inner_loop(mass, data, K, g) -> CompiledInnerLoop | None:
         shapes.append(tuple(op.range_shape))
     if int(np.asarray(data).size) != blocks[0].shape[1]:
         return None
-    return CompiledInnerLoop(mass, data, blocks, transposes, descs, shapes)
+    return CompiledInnerLoop(mass, data, blocks, transposes, descs, shapes, operators)
 
 
-__all__ = ["BALL", "STORED", "WALL", "CompiledInnerLoop", "compile_inner_loop",
+__all__ = ["BALL", "STORED", "STRAIN", "WALL", "CompiledInnerLoop", "compile_inner_loop",
            "fista_iterations", "pairwise_sum"]  # fmt: skip

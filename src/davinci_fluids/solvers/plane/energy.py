@@ -25,6 +25,8 @@ state's ``solve_shifted`` (the one scalar monotone equation h(r) + k r = z).
 
 from __future__ import annotations
 
+from functools import cached_property
+
 import numpy as np
 
 from davinci_fluids.prox.operators import Functional
@@ -125,29 +127,58 @@ class StoredEnergy(Functional):
             return None
         return "stored", law, self.rho, self.phi, self.area, self.scale, self.t_state
 
-    def fenchel_young(self, y, q):
+    def _pair(self, y, q) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``(y/α, α q, ρ − y/α, p(α q))``: the unscaled argument, dual, new density and
+        enthalpy of the pair."""
         a = self.scale
         yy = np.asarray(y, dtype=np.float64).ravel() / a
         Q = np.asarray(q, dtype=np.float64).ravel() * a
-        r = self.rho - yy
-        p = self._p(Q)
+        return yy, Q, self.rho - yy, self._p(Q)
+
+    def fenchel_young(self, y, q):
+        _, _, r, p = self._pair(y, q)
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
             terms = self.eos.energy_density(r) + self.eos.conjugate(p) - r * p
         if not np.all(np.isfinite(terms)):
             return np.inf
         return float(self.area * np.sum(np.maximum(terms, 0.0)))
 
+    def gap_terms(self, y, q):
+        """:meth:`__call__`, :meth:`conjugate`, :meth:`fenchel_young` and the sensitivity to
+        ``|y|`` with the energy ``W(ρ − y)`` and the conjugate ``W*(p)`` evaluated once each
+        (the separate calls evaluate each twice): the same operations, the same numbers."""
+        yy, Q, r, p = self._pair(y, q)
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            w = self.eos.energy_density(r)
+            w_conj = self.eos.conjugate(p)
+            value = float(np.sum(self.area * (w - self.w0 - yy * self.phi)))
+            conjugate = float(np.sum((Q + self.area * self.phi) * self.rho)
+                              + self.area * np.sum(w_conj + self.w0))  # fmt: skip
+            terms = w + w_conj - r * p
+        if np.all(np.isfinite(terms)):
+            fenchel_young = float(self.area * np.sum(np.maximum(terms, 0.0)))
+        else:
+            fenchel_young = np.inf
+        return (value, conjugate, fenchel_young,
+                self.sensitivity(np.abs(np.asarray(y, dtype=np.float64))))  # fmt: skip
+
     def project(self, q):
         return np.asarray(q, dtype=np.float64)  # G* is finite everywhere
 
-    def sensitivity(self, z):
-        # |ΔG| ≤ Σ A (|h(ρ)| + |φ|) |δy| to first order, plus the round-off of W itself
-        zz = np.asarray(z, dtype=np.float64).ravel() / self.scale
+    @cached_property
+    def _sensitivity_weights(self) -> tuple[np.ndarray, np.ndarray]:
+        # |h(ρ)| + |φ| and |W(ρ)| per cell: fixed for the step, so computed once
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             h = np.abs(self.eos.enthalpy(np.clip(self.rho, 1e-300, None)))
         h = np.where(np.isfinite(h), h, 0.0)
         w = np.where(np.isfinite(self.w0), np.abs(self.w0), 0.0)
-        return float(self.area * np.sum((h + np.abs(self.phi)) * zz + w))
+        return h + np.abs(self.phi), w
+
+    def sensitivity(self, z):
+        # |ΔG| ≤ Σ A (|h(ρ)| + |φ|) |δy| to first order, plus the round-off of W itself
+        zz = np.asarray(z, dtype=np.float64).ravel() / self.scale
+        slope, w = self._sensitivity_weights
+        return float(self.area * np.sum(slope * zz + w))
 
     def rescaled(self, scale_exp, alpha_exp):  # pragma: no cover - the plane uses rescale=False
         raise NotImplementedError("the plane's implicit step is solved without rescaling")

@@ -49,9 +49,9 @@ from davinci_fluids.prox.primal_dual import solve_certified
 from davinci_fluids.solvers.plane._dual_kernel import compile_inner_loop
 from davinci_fluids.solvers.plane.energy import StoredEnergy
 from davinci_fluids.solvers.plane.mac import (
-    NODE_COMPONENTS,
     MacLayout,
     SparseOperator,
+    StrainOperator,
     face_neighbours,
 )
 from davinci_fluids.solvers.plane.rigid import certified_strain_error, rigid_polish
@@ -309,8 +309,8 @@ def implicit_step(
     # blocks balanced to unit norm bounds: the dual step is then one step for all of them
     Dop = SparseOperator(Dmat)
     alpha = 1.0 / Dop.norm_bound() if Dop.norm_bound() > 0 else 1.0
-    Bop = SparseOperator(B)
-    beta = 1.0 / Bop.norm_bound() if Bop.norm_bound() > 0 else 1.0
+    B_norm = layout.strain_norm_bound  # SparseOperator(B).norm_bound(), once per grid
+    beta = 1.0 / B_norm if B_norm > 0 else 1.0
     # and then the friction blocks (node groups and walls) weighted against the pressure block
     # in the dual's metric
     pressure_rows = Dmat * alpha
@@ -318,8 +318,7 @@ def implicit_step(
     beta *= friction_scale
     stored = StoredEnergy(eos, rho, potential, A, scale=alpha)
     ops = [SparseOperator(pressure_rows)]
-    ops.append(SparseOperator(B * beta, range_shape=(B.shape[0] // NODE_COMPONENTS,
-                                                     NODE_COMPONENTS)))  # fmt: skip
+    ops.append(StrainOperator(layout, beta))
     friction_dual = slice(Dmat.shape[0], None)  # the node groups, then the walls
     wall_rows = []
     for side in SIDES:

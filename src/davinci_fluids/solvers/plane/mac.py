@@ -332,6 +332,52 @@ class MacLayout:
             shape=(nnx * nny * NODE_COMPONENTS, self.n_unknowns),
         )
 
+    @cached_property
+    def strain_norm_bound(self) -> float:
+        """:meth:`SparseOperator.norm_bound` of :meth:`strain_operator` (fixed per grid)."""
+        return SparseOperator(self.strain_operator()).norm_bound()
+
+    @cached_property
+    def strain_stencil(self) -> StrainStencil:
+        """The tables of :meth:`strain_operator` for the compiled dual loop's matrix-free
+        products (:class:`StrainStencil`), built from the same index maps."""
+        nnx, nny = self.nodes
+        nodes = nnx * nny
+        cells, count, _ = self.node_cells()
+        ncell = self.nx * self.ny
+        I, J = np.meshgrid(np.arange(self.nx), np.arange(self.ny), indexing="ij")
+        # per cell: (u high, u low, w high, w low) unknowns (−1: a wall face, velocity 0)
+        cell_faces = np.stack([self._u_index[self.right_face(I), J], self._u_index[I, J],
+                               self._w_index[I, self.top_face(J)], self._w_index[I, J]],
+                              axis=-1).reshape(ncell, 4)  # fmt: skip
+        inv = np.where(count > 0, 1.0 / np.sqrt(np.maximum(count, 1)), 0.0).ravel()
+        node_cells = cells.reshape(nodes, 4)
+        # per interior node: the four shear terms (unknown, coefficient) of _node_shear_terms
+        shear_faces = -np.ones((nodes, 4), dtype=np.int64)
+        shear_coef = np.zeros((nodes, 4))
+        flat, terms = self._node_shear_terms(w_sign=1.0)
+        for t, (c, v) in enumerate(terms):
+            shear_faces[flat, t] = c
+            shear_coef[flat, t] = v
+        # the inverse maps, for Bᵀ: each cell's four nodes (dual slot of its D_xx, node
+        # weight), each unknown's two cells (sign) and its two shear nodes (coefficient)
+        n, p = np.nonzero(node_cells >= 0)
+        cell_slot, cell_weight = _invert(node_cells[n, p], ncell, 4,
+                                         n * NODE_COMPONENTS + 1 + p, inv[n])  # fmt: skip
+        c, k = np.nonzero(cell_faces >= 0)
+        face_cells, face_sign = _invert(cell_faces[c, k], self.n_unknowns, 2, c,
+                                        np.where(k % 2 == 0, 1.0, -1.0))  # fmt: skip
+        n, t = np.nonzero(shear_faces >= 0)
+        face_nodes, face_node_coef = _invert(shear_faces[n, t], self.n_unknowns, 2, n,
+                                             shear_coef[n, t])  # fmt: skip
+        return StrainStencil(
+            cell_faces=cell_faces, node_cells=node_cells, node_weight=inv,
+            shear_faces=shear_faces, shear_coef=shear_coef, cell_slot=cell_slot,
+            cell_weight=cell_weight, face_cells=face_cells, face_sign=face_sign,
+            face_nodes=face_nodes, face_node_coef=face_node_coef,
+            inv_h=np.array([1.0 / self.hx, 1.0 / self.hy]), n_u=self.n_u,
+        )  # fmt: skip
+
     def node_strain(self, v: np.ndarray) -> np.ndarray:
         """The node groups of :meth:`strain_operator` applied to ``v``, shape
         ``(nnx, nny, 9)``; their norms are the node strain rates |D| [s⁻¹]."""
@@ -410,6 +456,59 @@ class MacLayout:
         return mat, cells
 
 
+def _invert(keys: np.ndarray, size: int, width: int, index: np.ndarray,
+            value: np.ndarray) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """Group the pairs ``(index, value)`` by ``keys`` into tables ``(size, width)`` (row
+    ``key``: its pairs in their given order, −1 / 0 after them); a key with more than
+    ``width`` pairs is an error."""
+    order = np.argsort(keys, kind="stable")
+    keys, index, value = keys[order], index[order], value[order]
+    first = np.searchsorted(keys, keys, side="left")
+    rank = np.arange(keys.size) - first
+    if rank.size and int(rank.max()) >= width:
+        raise ValueError(f"a row holds more than {width} entries")
+    table = -np.ones((size, width), dtype=np.int64)
+    values = np.zeros((size, width))
+    table[keys, rank] = index
+    values[keys, rank] = value
+    return table, values
+
+
+@dataclass(frozen=True)
+class StrainStencil:
+    r"""The node groups of :meth:`MacLayout.strain_operator` as index tables, for products
+    that compute each cell's ``D_xx``, ``D_yy`` once instead of once per node that holds it
+    (:mod:`davinci_fluids.solvers.plane._dual_kernel`).  Unknown indices are those of the
+    unknown vector, −1 for a wall face (velocity 0) or a missing term.
+
+    - ``cell_faces (ncells, 4)``: the cell's u high, u low, w high, w low faces, so that
+      ``D_xx = (u_hi − u_lo)/hx`` and ``D_yy = (w_hi − w_lo)/hy`` (``inv_h = [1/hx, 1/hy]``);
+    - ``node_cells (nodes, 4)``, ``node_weight (nodes,)``: the four cells of each node (−1
+      outside the box) and ``1/√n``; the group is ``(√2 D_xy, D_xx(c)/√n …, D_yy(c)/√n …)``;
+    - ``shear_faces``, ``shear_coef (nodes, 4)``: the four terms of ``√2 D_xy`` at interior
+      nodes (−1 elsewhere);
+    - for ``Bᵀ``: ``cell_slot (ncells, 4)``, the dual index of the cell's ``D_xx`` component in
+      each of its four nodes (``+ 4`` is its ``D_yy``), with ``cell_weight`` that node's
+      ``1/√n``; ``face_cells``, ``face_sign (n_unknowns, 2)``, the cells whose ``D_xx`` or
+      ``D_yy`` (u faces: the first ``n_u`` unknowns; w faces: the rest) holds the face, with
+      its sign; ``face_nodes``, ``face_node_coef``, the nodes whose shear holds it.
+    """
+
+    cell_faces: np.ndarray
+    node_cells: np.ndarray
+    node_weight: np.ndarray
+    shear_faces: np.ndarray
+    shear_coef: np.ndarray
+    cell_slot: np.ndarray
+    cell_weight: np.ndarray
+    face_cells: np.ndarray
+    face_sign: np.ndarray
+    face_nodes: np.ndarray
+    face_node_coef: np.ndarray
+    inv_h: np.ndarray
+    n_u: int
+
+
 class SparseOperator(LinearOperator):
     """A scipy sparse matrix as a :class:`~davinci_fluids.prox.operators.LinearOperator`.
 
@@ -452,4 +551,18 @@ class SparseOperator(LinearOperator):
         return (self.abs_matrix @ np.abs(np.ravel(u))).reshape(self.range_shape)
 
 
-__all__ = ["NODE_COMPONENTS", "MacLayout", "SparseOperator"]
+class StrainOperator(SparseOperator):
+    """``factor ×`` :meth:`MacLayout.strain_operator` with its node groups as the range
+    ``(nodes, 9)``: a :class:`SparseOperator` (the readable products) that also carries the
+    grid's :class:`StrainStencil`, for the compiled loop's matrix-free twin of its products
+    (whose readable twin are this matrix's own products)."""
+
+    def __init__(self, layout: MacLayout, factor: float):
+        matrix = layout.strain_operator() * factor
+        super().__init__(matrix, range_shape=(matrix.shape[0] // NODE_COMPONENTS,
+                                              NODE_COMPONENTS))  # fmt: skip
+        self.stencil = layout.strain_stencil
+        self.factor = float(factor)
+
+
+__all__ = ["NODE_COMPONENTS", "MacLayout", "SparseOperator", "StrainOperator", "StrainStencil"]
