@@ -25,10 +25,10 @@ def _both(make, velocity, **run):
 
 @pytest.mark.parametrize("closure", ["strain_rate", "paper"])
 def test_compiled_and_python_loops_give_the_same_flow(closure):
-    """The bump in a periodic box with both closures: the same iterations and the same fields
-    to the last bit (the compiled loop repeats the twin's operations in order; a last-bit
-    difference of exp/log between libraries would show here as a difference far below the
-    certified precision, which the bound below still allows)."""
+    """The bump in a periodic box with both closures: the same fields to round-off, far below
+    the certified precision (the compiled loop repeats the twin's operations in order, except
+    that it multiplies the strain-rate node groups matrix-free, whose sums are ordered
+    differently; so a solve may stop at a neighbouring check)."""
     py, nb = _both(lambda: plane_solver((10, 10), friction=0.3, closure=closure,
                                         tolerance=1e-7), BUMP, t_end=0.01, dt=0.01)  # fmt: skip
     np.testing.assert_array_equal(nb["step_substeps"], py["step_substeps"])

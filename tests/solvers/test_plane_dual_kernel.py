@@ -294,3 +294,40 @@ def test_the_strain_stencil_iterations_do_not_depend_on_the_threads():
         return inner(40, 1.0, 1.0 / prob.lipschitz, q, q, z, z)
 
     _assert_thread_independent(run)
+
+
+@pytest.mark.parametrize("law", ["log", "power"])
+@settings(max_examples=10, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), infeasible=st.booleans())
+def test_gap_terms_are_the_separate_calls_bit_for_bit(law, seed, infeasible):
+    """``gap_terms`` (one pass per functional in a gap evaluation) returns exactly
+    ``(f(y), f*(q), f(y) + f*(q) − <y, q>, sensitivity(|y|))`` of the separate methods, for
+    the plane's stored energy, group norms, wall terms and their separable sum; with a dual
+    outside a ball too (then f* and the Fenchel–Young term are +∞)."""
+    mass, data, ops, fns = random_problem(seed, law)
+    K = Stacked(ops)
+    g = SeparableSum(fns, K.shapes)
+    rng = np.random.default_rng(seed)
+    y = rng.normal(size=K.range_shape) * 0.1
+    q = g.project(rng.normal(size=K.range_shape) * 0.1)
+    if infeasible:
+        q = q * 100.0
+    for f, a, b in [*zip(fns, g._split(y), g._split(q), strict=True), (g, y, q)]:
+        expected = (f(a), f.conjugate(b), f.fenchel_young(a, b), f.sensitivity(np.abs(a)))
+        assert f.gap_terms(a, b) == expected
+
+
+@pytest.mark.parametrize("periodic", [(True, True), (False, True), (False, False)])
+def test_the_strain_operator_reuses_the_grid_s_transpose_exactly(periodic):
+    """StrainOperator scales the grid's cached Bᵀ and |B| instead of rebuilding them: the
+    same CSR arrays and the same norm bound as a SparseOperator of the scaled matrix."""
+    from davinci_fluids.solvers.plane.mac import MacLayout, SparseOperator, StrainOperator
+
+    layout = MacLayout(9, 7, 0.1, 0.13, periodic)
+    for factor in (0.37123, 2.5):
+        cached = StrainOperator(layout, factor)
+        fresh = SparseOperator(layout.strain_operator() * factor)
+        for a, b in ((cached.matrix_t, fresh.matrix_t), (cached.abs_matrix, fresh.abs_matrix)):
+            for part in ("indptr", "indices", "data"):
+                assert np.array_equal(getattr(a, part), getattr(b, part))
+        assert cached.norm_bound() == fresh.norm_bound()

@@ -635,7 +635,7 @@ class Functional:
         The default calls the four methods; a functional whose methods share work (the group
         norms of ``y``, the feasibility of ``q``, an equation of state's energy) overrides it
         with the same operations done once, so that the four numbers are bit for bit those of
-        the separate calls (``tests/prox/test_operators.py``)."""
+        the separate calls (``tests/solvers/test_plane_dual_kernel.py``)."""
         return (self(y), self.conjugate(q), self.fenchel_young(y, q),
                 self.sensitivity(np.abs(y)))  # fmt: skip
 

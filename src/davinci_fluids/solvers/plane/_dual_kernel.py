@@ -35,6 +35,17 @@ norm, the restart test's inner product) are reduced by NumPy's pairwise rule
 (:func:`pairwise_sum`), so the iterates are equal to the twin's bit for bit
 (``tests/solvers/test_plane_dual_kernel.py``, on random problems of every block kind).
 
+One block kind is multiplied differently: ``STRAIN``, the plane's strain-rate node groups
+(a :class:`~davinci_fluids.solvers.plane.mac.StrainOperator`, which carries its grid's
+:class:`~davinci_fluids.solvers.plane.mac.StrainStencil`).  Each of its nine components per
+node repeats a cell's D_xx or D_yy (or is the node's shear), so the loop computes those once
+per cell and node (:func:`_strain_rates`) and assembles the groups from them, and ``Bᵀq``
+from per-cell sums over the four nodes (:func:`_strain_adjoint`), instead of 1.3 M CSR
+entries at 256² each way.  Its twin is the operator's own CSR product; the sums are ordered
+differently, so the two agree to round-off (4e-15 of the products; 1e-11 of the iterates after
+50 iterations), not bit for bit.  At 256² an iteration went from 11.1 to 7.3 ms with it, the
+fused dual step and the cheaper warm shifted solve (benchmarks/RESULTS.md, stop 23).
+
 The loop is compiled with ``parallel=True``: the products, the proximal maps and the vector
 updates run over numba's threads (``numba.prange``), each entry computed by one thread with
 the same operations as in a serial loop, so the iterates do not depend on the number of

@@ -333,6 +333,13 @@ class MacLayout:
         )
 
     @cached_property
+    def strain_transpose_and_magnitude(self) -> tuple[sp.csr_matrix, sp.csr_matrix]:
+        """``(Bᵀ, |B|)`` of :meth:`strain_operator`, as :class:`SparseOperator` builds them
+        (fixed per grid)."""
+        B = self.strain_operator()
+        return B.T.tocsr(), abs(B)
+
+    @cached_property
     def strain_norm_bound(self) -> float:
         """:meth:`SparseOperator.norm_bound` of :meth:`strain_operator` (fixed per grid)."""
         return SparseOperator(self.strain_operator()).norm_bound()
@@ -515,10 +522,12 @@ class SparseOperator(LinearOperator):
     ``norm_bound`` is ``sqrt(‖A‖₁ ‖A‖_∞)`` (Schur's bound of the spectral norm: cheap, and an
     upper bound, which is all the dual step size needs)."""
 
-    def __init__(self, matrix, domain_shape=None, range_shape=None):
+    def __init__(self, matrix, domain_shape=None, range_shape=None, transpose=None,
+                 magnitude=None):  # fmt: skip
+        # transpose, magnitude: Aᵀ (CSR) and |A| where the caller already has them
         self.matrix = sp.csr_matrix(matrix)
-        self.matrix_t = self.matrix.T.tocsr()
-        self.abs_matrix = abs(self.matrix)
+        self.matrix_t = self.matrix.T.tocsr() if transpose is None else transpose
+        self.abs_matrix = abs(self.matrix) if magnitude is None else magnitude
         m, n = self.matrix.shape
         self.domain_shape = (n,) if domain_shape is None else tuple(domain_shape)
         self.range_shape = (m,) if range_shape is None else tuple(range_shape)
@@ -559,10 +568,19 @@ class StrainOperator(SparseOperator):
 
     def __init__(self, layout: MacLayout, factor: float):
         matrix = layout.strain_operator() * factor
-        super().__init__(matrix, range_shape=(matrix.shape[0] // NODE_COMPONENTS,
-                                              NODE_COMPONENTS))  # fmt: skip
+        transpose, magnitude = layout.strain_transpose_and_magnitude
+        factor = float(factor)
+        if factor > 0:
+            # the transpose and |·| of the grid's matrix, scaled: the same entries as those of
+            # the scaled matrix (b·f, |b|·f = |b·f| for f > 0), without rebuilding them each step
+            super().__init__(matrix, range_shape=(matrix.shape[0] // NODE_COMPONENTS,
+                                                  NODE_COMPONENTS),
+                             transpose=transpose * factor, magnitude=magnitude * factor)  # fmt: skip
+        else:
+            super().__init__(matrix, range_shape=(matrix.shape[0] // NODE_COMPONENTS,
+                                                  NODE_COMPONENTS))  # fmt: skip
         self.stencil = layout.strain_stencil
-        self.factor = float(factor)
+        self.factor = factor
 
 
 __all__ = ["NODE_COMPONENTS", "MacLayout", "SparseOperator", "StrainOperator", "StrainStencil"]
