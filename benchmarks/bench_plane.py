@@ -187,10 +187,14 @@ def main(argv=None) -> None:
         for compiled in (False, True):
             rows.append(bench_one(n, args.steps, args.friction, args.tolerance, compiled))
             print(table(rows[-2:] if compiled else rows[-1:]).splitlines()[-1], flush=True)
-        same = all(np.array_equal(rows[-1]["fields"][k], rows[-2]["fields"][k])
+        # the compiled loop multiplies the strain node groups matrix-free since stop 23: its
+        # fields equal the twin's to round-off, not bit for bit
+        diff = max(float(np.max(np.abs(rows[-1]["fields"][k] - rows[-2]["fields"][k])))
+                   / max(float(np.max(np.abs(rows[-2]["fields"][k]))), 1e-300)
                    for k in rows[-1]["fields"])  # fmt: skip
-        print(f"{n}²: compiled and Python fields bitwise equal: {same}", flush=True)
-        rows[-1]["bitwise"] = same
+        print(f"{n}²: compiled against Python fields, max relative difference {diff:.1e}",
+              flush=True)  # fmt: skip
+        rows[-1]["difference"] = diff
     b = cpu_snapshot()
     text = table(rows)
     date = datetime.now(UTC).strftime("%Y-%m-%d %H:%M UTC")
@@ -202,8 +206,11 @@ def main(argv=None) -> None:
         "- compiled loop / pressure / friction / sparse / rest: shares of the implicit solve's "
         "time (with the compiled loop, the last four are the gap checks, the polish and the setup)\n"
         "- Python / compiled: s/step of the Python loop (the readable twin) over the compiled "
-        "loop's, the same grid in the same run; fields of the two bitwise equal: "
-        + ", ".join(f"{r['n']}² {r.get('bitwise')}" for r in rows if r["loop"])
+        "loop's, the same grid in the same run; fields of the two, largest difference "
+        "relative to the field's maximum: "
+        + ", ".join(
+            f"{r['n']}² {r.get('difference', float('nan')):.1e}" for r in rows if r["loop"]
+        )
     )
     print()
     print(text)
