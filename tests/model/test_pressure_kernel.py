@@ -100,3 +100,27 @@ def test_warm_started_solve_equals_its_twin_and_the_cold_solve(params, seed):
 def test_a_law_without_closed_form_has_no_compiled_twin():
     eos = make_equation_of_state(law="expression", expression="rho**2/(2 - rho)", max_density=2.0)
     assert PK.law_parameters(eos) is None
+
+
+@pytest.mark.parametrize("params", [*LAWS, {"law": "power", "scale": 1.5, "max_density": 1.0,
+                                            "exponent": 5.0}],
+                         ids=lambda p: f"{p['law']}-{p.get('exponent', '')}")  # fmt: skip
+def test_the_warm_solve_s_curvature_bound_holds(params):
+    """The early stop of the warm Newton iteration rests on ``|F''| ≤ C F'`` for
+    ``F(t) = h(t) + k ρ_c s(t) − z`` (``EquationOfState._curvature``, and its compiled twin):
+    checked with a central difference of F' over the range of t and of k."""
+    eos = make_equation_of_state(**params)
+    law = PK.law_parameters(eos)
+    C = eos._curvature()
+    assert PK.curvature_bound(law) == C
+    t = np.linspace(max(eos._t_low, -30.0), min(eos._t_high, 30.0), 2001)
+    for k in (0.0, 1e-3, 1.0, 1e3):
+
+        def slope(tt, k=k):
+            _, dh = eos._enthalpy_t(tt)
+            s = 1.0 / (1.0 + np.exp(-tt))
+            return dh + k * eos.max_density * s * (1.0 - s)
+
+        d = 1e-5
+        curvature = (slope(t + d) - slope(t - d)) / (2 * d)
+        assert np.all(np.abs(curvature) <= C * slope(t) * (1 + 1e-6))

@@ -212,7 +212,7 @@ def test_the_strain_stencil_products_equal_the_matrix(nx, ny, px, py):
                     np.empty(nx * ny), np.empty(nodes), z)  # fmt: skip
     ref_t = op.adjoint(q)
     scale = max(float(np.max(np.abs(ref_t), initial=0.0)), 1e-300)
-    np.testing.assert_allclose(z, ref_t, rtol=0, atol=4e-14 * scale)
+    np.testing.assert_allclose(z, ref_t, rtol=0, atol=4e-15 * scale)
 
 
 def _captured_plane_problem(walls: str, gravity=(0.0, 0.0)):
@@ -331,3 +331,31 @@ def test_the_strain_operator_reuses_the_grid_s_transpose_exactly(periodic):
             for part in ("indptr", "indices", "data"):
                 assert np.array_equal(getattr(a, part), getattr(b, part))
         assert cached.norm_bound() == fresh.norm_bound()
+
+
+@pytest.mark.parametrize("group_axes", [(), (0, 1)])
+def test_a_strain_operator_under_other_groups_is_an_ordinary_csr_block(group_axes):
+    """The stencil path assumes one ball per node group of nine: under scalar groups or one
+    group over the whole block, the operator is multiplied by its CSR matrix, bit for bit the
+    Python twin's iterates."""
+    from davinci_fluids.solvers.plane._dual_kernel import STRAIN
+    from davinci_fluids.solvers.plane.mac import MacLayout, StrainOperator
+
+    layout = MacLayout(5, 4, 0.2, 0.25, (True, False))
+    op = StrainOperator(layout, 1.3)
+    rng = np.random.default_rng(4)
+    mass = rng.uniform(0.5, 2.0, layout.n_unknowns)
+    data = rng.normal(size=layout.n_unknowns)
+    weights = 0.3 if group_axes else rng.uniform(0.0, 0.4, op.range_shape)
+    K = Stacked([op])
+    g = SeparableSum([GroupNorm(weights, group_axes=group_axes)], K.shapes)
+    prob = _Problem(mass, data, K, g)
+    inner = compile_inner_loop(prob.m, prob.w, prob.K, prob.g)
+    assert inner is not None and STRAIN not in inner.kinds
+    q = prob.g.project(rng.normal(size=prob.K.range_shape) * 0.1)
+    z = prob.K.adjoint(q)
+    tau = 1.0 / prob.lipschitz
+    py = _fista_iterations(prob, 30, 1.0, tau, q, q, z, z)
+    nb = inner(30, 1.0, tau, q, q, z, z)
+    for a, b in zip(nb[:4], py[:4], strict=True):
+        assert np.array_equal(a, b)

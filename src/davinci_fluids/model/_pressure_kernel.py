@@ -11,11 +11,12 @@ no compiled twin: its callers use the NumPy path.
 
 The readable twins are :meth:`EquationOfState.solve_shifted` and
 :meth:`EquationOfState.solve_shifted_from` (the warm-started solve the plane's loop calls),
-``_newton``, ``_invert``, ``_enthalpy_t`` and ``_density_of_t`` of :mod:`.pressure`: the same
-formulas in the same
-order, with the same safeguarded Newton iteration (Numerical Recipes' ``rtsafe`` rule) and the
-same stopping test, so the two agree to the last few ulps (``tests/model/test_pressure_kernel.py``
-holds them equal on random inputs).
+``_newton``, ``_invert``, ``_enthalpy_t`` and ``_density_of_t`` of :mod:`.pressure` for the
+cold solve, and ``EquationOfState._warm_newton`` for the warm one (its own early stop and its
+density from the last evaluation): the same formulas in the same order, with the same
+safeguarded Newton iteration (Numerical Recipes' ``rtsafe`` rule) and the same stopping tests,
+so the two agree to the last few ulps (``tests/model/test_pressure_kernel.py`` holds them
+equal on random inputs).
 
 A law is passed as a float64 vector :data:`LAW_PARAMETERS` long, built by
 :func:`law_parameters`: ``[code, P₀, ρ_c, n, t_low, t_high, ρ_top, h(0+)]``.
@@ -214,10 +215,11 @@ def solve_shifted(z: float, k: float, law: np.ndarray) -> float:
 
 @numba.njit(**_JIT)
 def curvature_bound(law: np.ndarray) -> float:
-    """``C`` with ``|F''| ≤ 2C F'`` for the warm equation ``F(t) = h(t) + k ρ_c s(t) − z``
+    """``C ≥ |F''|/F'`` for the warm equation ``F(t) = h(t) + k ρ_c s(t) − z``
     of the law (``EquationOfState._curvature``): 1 for ``log`` (h linear in t,
     ``|s''| ≤ s(1 − s)``), ``max(n, 1)`` for ``power`` (``h''/h' = n − 1 + R/(1 + R)``),
-    each twice the bound of ``|F''|/(2F')``, as a margin for the change of F' over a step."""
+    so the error ``≈ |F''|/(2F') δ²`` left after a Newton step δ is at most ``C δ²/2``: the
+    stopping test ``C δ² ≤ tol`` keeps a factor 2 for the change of F' over the step."""
     if law[0] == LOG:
         return 1.0
     return max(law[3], 1.0)

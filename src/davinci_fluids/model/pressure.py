@@ -393,7 +393,9 @@ class EquationOfState:
         iteration starts there, clipped to ``[t_low, t_high]``, with that whole range as its
         bracket, and evaluates the logistic function and its complement from one
         exponential (``E = e^(−t)``, ``s = 1/(1 + E)``, ``1 − s = E s``): a nearby start
-        needs about half the steps of the cold solve, at half the exponentials per step.
+        needs about half the steps of the cold solve, at half the exponentials per step; it
+        also stops after a Newton step small enough for the error left to be within the
+        tolerance, and takes the density from its last evaluation (:meth:`_warm_newton`).
         Where ``start`` is NaN it is :meth:`solve_shifted` itself.  The two agree to the
         iteration's stopping test (a few ulps of t).  The plane's implicit step calls it once
         per dual iteration, each cell starting from its previous answer
@@ -427,11 +429,13 @@ class EquationOfState:
         return rho.reshape(shape), t.reshape(shape)
 
     def _curvature(self) -> float:
-        """``C`` with ``|F''| ≤ 2C F'`` for the warm equation ``F = h(t) + k ρ_c s(t) − z``:
-        1 for ``log`` (h linear in t, ``|s''| ≤ s(1 − s)``), ``max(n, 1)`` for ``power``
-        (``h''/h' = n − 1 + R/(1 + R)``): twice the bound of ``|F''|/(2F')``, a margin for the
-        change of F' over one step.  An ``expression`` law (splines) has no such bound: ∞,
-        so its iteration keeps the confirming step."""
+        """``C ≥ |F''|/F'`` for the warm equation ``F = h(t) + k ρ_c s(t) − z``: 1 for
+        ``log`` (h linear in t, ``|s''| ≤ s(1 − s)``), ``max(n, 1)`` for ``power``
+        (``h''/h' = n − 1 + R/(1 + R)`` lies in ``(n − 1, n)``).  The error ``≈ |F''|/(2F') δ²``
+        left after a Newton step δ is then at most ``C δ²/2``, so the stopping test
+        ``C δ² ≤ tol`` keeps a factor 2 for the change of F' over the step.  An
+        ``expression`` law (splines) has no such bound: ∞, so its iteration keeps the
+        confirming step."""
         if self.law == "log":
             return 1.0
         if self.law == "power":

@@ -42,9 +42,11 @@ node repeats a cell's D_xx or D_yy (or is the node's shear), so the loop compute
 per cell and node (:func:`_strain_rates`) and assembles the groups from them, and ``Bᵀq``
 from per-cell sums over the four nodes (:func:`_strain_adjoint`), instead of 1.3 M CSR
 entries at 256² each way.  Its twin is the operator's own CSR product; the sums are ordered
-differently, so the two agree to round-off (4e-15 of the products; 1e-11 of the iterates after
-50 iterations), not bit for bit.  At 256² an iteration went from 11.1 to 7.3 ms with it, the
-fused dual step and the cheaper warm shifted solve (benchmarks/RESULTS.md, stop 23).
+differently, so the two agree to round-off (4e-15 of the products both ways; 1e-11 of the
+iterates after 50 iterations), not bit for bit.  At 256² an iteration went
+from 11.5 to 8.0 ms (medians) with it, the fused dual step and the cheaper warm shifted solve
+(benchmarks/RESULTS.md, stop 23).  A stencil operator under any other functional than one
+ball per node group of nine is multiplied as an ordinary CSR block.
 
 The loop is compiled with ``parallel=True``: the products, the proximal maps and the vector
 updates run over numba's threads (``numba.prange``), each entry computed by one thread with
@@ -64,6 +66,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from davinci_fluids.model import _pressure_kernel as PK
+from davinci_fluids.solvers.plane.mac import NODE_COMPONENTS
 
 #: block kinds of a dual vector, by the names ``compiled_block`` gives them
 STORED, BALL, WALL = 1, 2, 3
@@ -433,7 +436,11 @@ class CompiledInnerLoop:
         stencils = [getattr(op, "stencil", None) for op in operators]
         self.strain_block = -1
         for b, st in enumerate(stencils):
-            if st is not None and self.strain_block < 0 and functionals[b][0] == "ball":
+            # only the plane's own use: one ball per node group of nine (else a CSR ball)
+            if (st is not None and self.strain_block < 0 and functionals[b][0] == "ball"
+                    and functionals[b][1] == NODE_COMPONENTS
+                    and tuple(shapes[b]) == (st.node_cells.shape[0], NODE_COMPONENTS)
+                    and int(st.face_cells.shape[0]) == nu):  # fmt: skip
                 self.strain_block = b
         if self.strain_block >= 0:
             b = self.strain_block
@@ -486,8 +493,6 @@ class CompiledInnerLoop:
         if st is not None:
             self.kinds[self.strain_block] = STRAIN
             self.factor[self.strain_block] = operators[self.strain_block].factor
-            if int(st.face_cells.shape[0]) != nu:
-                raise ValueError("the strain stencil does not match the unknowns")
         empty_i = np.zeros((0, 4), dtype=np.int64)
         self.stencil_arrays = (
             (st.cell_faces, st.inv_h, st.shear_faces, st.shear_coef, st.node_cells,
