@@ -126,14 +126,22 @@ def test_compiled_solve_is_certified_and_agrees_with_python(law):
     """The whole certified solve, compiled and not: both converge, and their answers lie within
     the distance their certificates allow (½‖u − u*‖²_M ≤ gap_abs)."""
     mass, data, ops, fns = random_problem(7, law)
-    runs = [solve_certified(mass, data, ops, fns, tol=1e-10, rescale=False, inner_loop=loop)
+    runs = _assert_solves_agree(mass, data, ops, fns, tol=1e-10)
+    assert runs[0].iterations == runs[1].iterations  # the same iterates, so the same checks
+
+
+def _assert_solves_agree(mass, data, K, g, tol):
+    """The certified solve with the Python loop and with the compiled one: both converge, and
+    their answers lie within the distance their certificates allow (½‖u − u*‖²_M ≤ gap_abs).
+    Returns the two results."""
+    runs = [solve_certified(mass, data, K, g, tol=tol, rescale=False, inner_loop=loop)
             for loop in (None, compile_inner_loop)]  # fmt: skip
     for r in runs:
         assert r.converged, r.message
     bound = sum(math.sqrt(2.0 * max(r.gap_abs, 0.0)) for r in runs)
     dist = math.sqrt(float(np.sum(mass * (runs[0].u - runs[1].u) ** 2)))
     assert dist <= bound + 1e-14
-    assert runs[0].iterations == runs[1].iterations  # the same iterates, so the same checks
+    return runs
 
 
 def test_pairwise_sum_rounds_as_numpy():
@@ -215,6 +223,17 @@ def test_the_strain_stencil_products_equal_the_matrix(nx, ny, px, py):
     np.testing.assert_allclose(z, ref_t, rtol=0, atol=4e-15 * scale)
 
 
+def _warm_start_restorer(stored: StoredEnergy):
+    """A call that puts the stored energy's per-cell warm starts back to what they are now:
+    every run of the loop updates them."""
+    saved = stored.t_state.copy()
+
+    def restore():
+        stored.t_state[:] = saved
+
+    return restore
+
+
 def _captured_plane_problem(walls: str, gravity=(0.0, 0.0)):
     """The certified solve of a plane implicit step (MAC operators: divergence, strain-rate
     node groups, frictional walls), captured with a dual state from its iterations."""
@@ -261,20 +280,14 @@ def test_compiled_iterations_with_the_strain_stencil_equal_the_python_twin(walls
     q = prob.g.project(rng.normal(size=prob.K.range_shape) * 1e-3)
     z = prob.K.adjoint(q)
     tau = 1.0 / prob.lipschitz
-    stored = g.functionals[0]
-    start = stored.t_state.copy()
+    restore = _warm_start_restorer(g.functionals[0])
     py = _fista_iterations(prob, 50, 1.0, tau, q, q, z, z)
-    stored.t_state[:] = start
+    restore()
     nb = inner(50, 1.0, tau, q, q, z, z)
     assert nb[5] == py[5]
     for a, b in zip(nb[:4], py[:4], strict=True):
         np.testing.assert_allclose(a, b, rtol=0, atol=1e-11 * float(np.max(np.abs(b))))
-    runs = [solve_certified(mass, data, K, g, tol=1e-9, rescale=False, inner_loop=loop)
-            for loop in (None, compile_inner_loop)]  # fmt: skip
-    for r in runs:
-        assert r.converged, r.message
-    bound = sum(math.sqrt(2.0 * max(r.gap_abs, 0.0)) for r in runs)
-    assert math.sqrt(float(np.sum(mass * (runs[0].u - runs[1].u) ** 2))) <= bound + 1e-14
+    _assert_solves_agree(mass, data, K, g, tol=1e-9)
 
 
 @pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2, reason="numba has one thread here")
@@ -285,11 +298,10 @@ def test_the_strain_stencil_iterations_do_not_depend_on_the_threads():
     prob = _Problem(mass, data, K, g)
     q = prob.g.project(np.random.default_rng(2).normal(size=prob.K.range_shape) * 1e-3)
     z = prob.K.adjoint(q)
-    stored = g.functionals[0]
-    start = stored.t_state.copy()
+    restore = _warm_start_restorer(g.functionals[0])
 
     def run():
-        stored.t_state[:] = start
+        restore()
         inner = compile_inner_loop(prob.m, prob.w, prob.K, prob.g)
         return inner(40, 1.0, 1.0 / prob.lipschitz, q, q, z, z)
 

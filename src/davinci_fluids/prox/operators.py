@@ -755,7 +755,10 @@ class GroupNorm(Functional):
         y = np.asarray(y, dtype=np.float64)
         if not self._feasible(q):
             return np.inf
-        n, axes = self._norms(y)
+        return self._fenchel_young(y, q, *self._norms(y))
+
+    def _fenchel_young(self, y, q, n, axes) -> float:
+        """The Fenchel–Young sum for a feasible ``q``, from the group norms ``n`` of ``y``."""
         inner = np.sum(y * q, axis=axes) if axes else y * q
         return float(np.sum(np.maximum(self._w(n.shape) * n - inner, 0.0)))
 
@@ -764,12 +767,10 @@ class GroupNorm(Functional):
         # feasibility test of q, for what the separate calls computed three and two times
         y = np.asarray(y, dtype=np.float64)
         n, axes = self._norms(y)
-        w = self._w(n.shape)
-        value = float(np.sum(w * n))
+        value = float(np.sum(self._w(n.shape) * n))
         if not self._feasible(q):
             return value, np.inf, np.inf, value
-        inner = np.sum(y * q, axis=axes) if axes else y * q
-        return value, 0.0, float(np.sum(np.maximum(w * n - inner, 0.0))), value
+        return value, 0.0, self._fenchel_young(y, q, n, axes), value
 
     def sensitivity(self, z):
         return self(np.abs(z))

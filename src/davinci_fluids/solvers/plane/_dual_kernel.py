@@ -82,31 +82,40 @@ _PW_BLOCK = 128
 
 
 @numba.njit(**_JIT)
-def _pairwise_leaf(a: np.ndarray, lo: int, n: int) -> float:
-    """NumPy's sum of one block of at most 128 entries (8 partial sums)."""
+def _entry(a: np.ndarray, i: int, square: bool) -> float:
+    x = a[i]
+    return x * x if square else x
+
+
+@numba.njit(**_JIT)
+def _pairwise_leaf(a: np.ndarray, lo: int, n: int, square: bool = False) -> float:
+    """NumPy's sum of one block of at most 128 entries (8 partial sums); with ``square``, of
+    their squares, each squared as it is read (a group's squared norm, not stored)."""
     if n < 8:
         s = 0.0  # NumPy starts from -0.0; the two only differ for a sum of -0.0 entries
         if n > 0:
-            s = a[lo]
+            s = _entry(a, lo, square)
             for i in range(1, n):
-                s += a[lo + i]
+                s += _entry(a, lo + i, square)
         return s
-    r0, r1, r2, r3 = a[lo], a[lo + 1], a[lo + 2], a[lo + 3]
-    r4, r5, r6, r7 = a[lo + 4], a[lo + 5], a[lo + 6], a[lo + 7]
+    r0, r1 = _entry(a, lo, square), _entry(a, lo + 1, square)
+    r2, r3 = _entry(a, lo + 2, square), _entry(a, lo + 3, square)
+    r4, r5 = _entry(a, lo + 4, square), _entry(a, lo + 5, square)
+    r6, r7 = _entry(a, lo + 6, square), _entry(a, lo + 7, square)
     i = 8
     while i < n - (n % 8):
-        r0 += a[lo + i]
-        r1 += a[lo + i + 1]
-        r2 += a[lo + i + 2]
-        r3 += a[lo + i + 3]
-        r4 += a[lo + i + 4]
-        r5 += a[lo + i + 5]
-        r6 += a[lo + i + 6]
-        r7 += a[lo + i + 7]
+        r0 += _entry(a, lo + i, square)
+        r1 += _entry(a, lo + i + 1, square)
+        r2 += _entry(a, lo + i + 2, square)
+        r3 += _entry(a, lo + i + 3, square)
+        r4 += _entry(a, lo + i + 4, square)
+        r5 += _entry(a, lo + i + 5, square)
+        r6 += _entry(a, lo + i + 6, square)
+        r7 += _entry(a, lo + i + 7, square)
         i += 8
     s = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
     while i < n:
-        s += a[lo + i]
+        s += _entry(a, lo + i, square)
         i += 1
     return s
 
@@ -178,39 +187,6 @@ def _row_dot(k_ptr, k_idx, k_val, x, i):
     return s
 
 
-@numba.njit(**_JIT)
-def _squares_leaf(a: np.ndarray, lo: int, n: int) -> float:
-    """``_pairwise_leaf`` of the squares ``a[lo:lo + n]**2`` without storing them: NumPy's
-    sum of one block of at most 128 entries, each squared as it is read."""
-    if n < 8:
-        s = 0.0
-        if n > 0:
-            s = a[lo] * a[lo]
-            for i in range(1, n):
-                s += a[lo + i] * a[lo + i]
-        return s
-    r0, r1 = a[lo] * a[lo], a[lo + 1] * a[lo + 1]
-    r2, r3 = a[lo + 2] * a[lo + 2], a[lo + 3] * a[lo + 3]
-    r4, r5 = a[lo + 4] * a[lo + 4], a[lo + 5] * a[lo + 5]
-    r6, r7 = a[lo + 6] * a[lo + 6], a[lo + 7] * a[lo + 7]
-    i = 8
-    while i < n - (n % 8):
-        r0 += a[lo + i] * a[lo + i]
-        r1 += a[lo + i + 1] * a[lo + i + 1]
-        r2 += a[lo + i + 2] * a[lo + i + 2]
-        r3 += a[lo + i + 3] * a[lo + i + 3]
-        r4 += a[lo + i + 4] * a[lo + i + 4]
-        r5 += a[lo + i + 5] * a[lo + i + 5]
-        r6 += a[lo + i + 6] * a[lo + i + 6]
-        r7 += a[lo + i + 7] * a[lo + i + 7]
-        i += 8
-    s = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
-    while i < n:
-        s += a[lo + i] * a[lo + i]
-        i += 1
-    return s
-
-
 @numba.njit(**_PJIT)
 def _strain_rates(u, cell_faces, inv_h, shear_faces, shear_coef, dxx, dyy, shear):
     """The strain rates of ``u`` that the node groups repeat: ``D_xx``, ``D_yy`` once per cell
@@ -268,11 +244,18 @@ def _strain_adjoint(q, lo, factor, cell_slot, cell_weight, face_cells, face_sign
 
 
 @numba.njit(**_JIT)
+def _extrapolated(q: np.ndarray, q_old: np.ndarray, beta: float, i: int) -> float:
+    """FISTA's extrapolated dual ``y_i = q_i + β (q_i − q_old_i)``: recomputed where it is
+    needed rather than stored (the same value each time)."""
+    return q[i] + beta * (q[i] - q_old[i])
+
+
+@numba.njit(**_JIT)
 def _project_group(q, q_old, q_new, prod, beta, w, c, g):
     """Project the group ``q_new[c:c + g]`` onto the ball of radius ``w`` (its squared norm
     summed by NumPy's pairwise rule) and store the restart test's terms in ``prod``."""
     if g <= _PW_BLOCK:
-        n = math.sqrt(_squares_leaf(q_new, c, g))
+        n = math.sqrt(_pairwise_leaf(q_new, c, g, True))
     else:  # a long group: its squares in prod (overwritten below), summed pairwise
         for k in range(g):
             prod[c + k] = q_new[c + k] * q_new[c + k]
@@ -282,7 +265,7 @@ def _project_group(q, q_old, q_new, prod, beta, w, c, g):
         i = c + k
         out = q_new[i] * scale
         q_new[i] = out
-        y = q[i] + beta * (q[i] - q_old[i])
+        y = _extrapolated(q, q_old, beta, i)
         prod[i] = (y - out) * (out - q[i])
 
 
@@ -309,7 +292,7 @@ def _dual_step(beta, tau, u, k_ptr, k_idx, k_val, kinds, block_lo, block_hi, gro
             area, a = stored[0], stored[1]
             sigma = tau * a * a
             for i in numba.prange(lo, hi):
-                y = q[i] + beta * (q[i] - q_old[i])
+                y = _extrapolated(q, q_old, beta, i)
                 v = y + tau * _row_dot(k_ptr, k_idx, k_val, u, i)
                 Y = v * a
                 z = (sigma * rho[i] - Y) / area - phi[i]
@@ -323,7 +306,7 @@ def _dual_step(beta, tau, u, k_ptr, k_idx, k_val, kinds, block_lo, block_hi, gro
             f = factor[b]
             for n in numba.prange((hi - lo) // 9):
                 c = lo + n * 9
-                y = q[c] + beta * (q[c] - q_old[c])
+                y = _extrapolated(q, q_old, beta, c)
                 q_new[c] = y + tau * (f * shear[n])
                 wn = node_weight[n]
                 for p in range(4):
@@ -331,10 +314,10 @@ def _dual_step(beta, tau, u, k_ptr, k_idx, k_val, kinds, block_lo, block_hi, gro
                     kxx = f * (wn * dxx[cell]) if cell >= 0 else 0.0
                     kyy = f * (wn * dyy[cell]) if cell >= 0 else 0.0
                     i = c + 1 + p
-                    y = q[i] + beta * (q[i] - q_old[i])
+                    y = _extrapolated(q, q_old, beta, i)
                     q_new[i] = y + tau * kxx
                     i = c + 5 + p
-                    y = q[i] + beta * (q[i] - q_old[i])
+                    y = _extrapolated(q, q_old, beta, i)
                     q_new[i] = y + tau * kyy
                 _project_group(q, q_old, q_new, prod, beta, radius[c], c, 9)
         elif kind == BALL:
@@ -343,12 +326,12 @@ def _dual_step(beta, tau, u, k_ptr, k_idx, k_val, kinds, block_lo, block_hi, gro
                 c = lo + cg * g
                 for k in range(g):
                     i = c + k
-                    y = q[i] + beta * (q[i] - q_old[i])
+                    y = _extrapolated(q, q_old, beta, i)
                     q_new[i] = y + tau * _row_dot(k_ptr, k_idx, k_val, u, i)
                 _project_group(q, q_old, q_new, prod, beta, radius[c], c, g)
         else:  # WALL: project y − τV onto [−c, c]
             for i in range(lo, hi):
-                yq = q[i] + beta * (q[i] - q_old[i])
+                yq = _extrapolated(q, q_old, beta, i)
                 v = yq + tau * _row_dot(k_ptr, k_idx, k_val, u, i)
                 y = v - tau * value[i]
                 n = abs(y)

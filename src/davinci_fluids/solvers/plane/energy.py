@@ -77,15 +77,36 @@ class StoredEnergy(Functional):
         self.t_state = np.full(self.rho.size, np.nan)
 
     # y is the scaled argument α·Δt·D v; Y = α Q'
-    def _value(self, y: np.ndarray) -> np.ndarray:
-        r = self.rho - y
+    # the three values from the energy W(r) and the conjugate W*(p) of the pair, shared by
+    # the separate methods and gap_terms (infinite energies outside [0, ρ_c) are values here,
+    # not errors)
+    def _value_from(self, w: np.ndarray, yy: np.ndarray) -> float:
+        with np.errstate(over="ignore", invalid="ignore"):
+            return float(np.sum(self.area * (w - self.w0 - yy * self.phi)))
+
+    def _conjugate_from(self, Q: np.ndarray, w_conj: np.ndarray) -> float:
+        with np.errstate(over="ignore", invalid="ignore"):
+            return float(np.sum((Q + self.area * self.phi) * self.rho)
+                         + self.area * np.sum(w_conj + self.w0))  # fmt: skip
+
+    def _fenchel_young_from(self, w, w_conj, r, p) -> float:
+        with np.errstate(over="ignore", invalid="ignore"):
+            terms = w + w_conj - r * p
+        if not np.all(np.isfinite(terms)):
+            return np.inf
+        return float(self.area * np.sum(np.maximum(terms, 0.0)))
+
+    def _energy(self, r: np.ndarray) -> np.ndarray:
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-            w = self.eos.energy_density(r)
-        return self.area * (w - self.w0 - y * self.phi)
+            return self.eos.energy_density(r)
+
+    def _energy_conjugate(self, p: np.ndarray) -> np.ndarray:
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            return self.eos.conjugate(p)
 
     def __call__(self, y):
-        y = np.asarray(y, dtype=np.float64).ravel() / self.scale
-        return float(np.sum(self._value(y)))
+        yy = np.asarray(y, dtype=np.float64).ravel() / self.scale
+        return self._value_from(self._energy(self.rho - yy), yy)
 
     def new_density(self, y: np.ndarray) -> np.ndarray:
         """ρ^{n+1} = ρ^n − y for the scaled argument ``y`` (α Δt D v)."""
@@ -96,12 +117,7 @@ class StoredEnergy(Functional):
 
     def conjugate(self, q):
         Q = np.asarray(q, dtype=np.float64).ravel() * self.scale
-        p = self._p(Q)
-        with np.errstate(over="ignore", invalid="ignore"):
-            return float(
-                np.sum((Q + self.area * self.phi) * self.rho)
-                + self.area * np.sum(self.eos.conjugate(p) + self.w0)
-            )
+        return self._conjugate_from(Q, self._energy_conjugate(self._p(Q)))
 
     def proxdual(self, y, tau):
         # prox of τ g*(q) with g*(q) = G*(α q): Q = prox_{τα² G*}(α y), q = Q/α
@@ -137,29 +153,16 @@ class StoredEnergy(Functional):
 
     def fenchel_young(self, y, q):
         _, _, r, p = self._pair(y, q)
-        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-            terms = self.eos.energy_density(r) + self.eos.conjugate(p) - r * p
-        if not np.all(np.isfinite(terms)):
-            return np.inf
-        return float(self.area * np.sum(np.maximum(terms, 0.0)))
+        return self._fenchel_young_from(self._energy(r), self._energy_conjugate(p), r, p)
 
     def gap_terms(self, y, q):
         """:meth:`__call__`, :meth:`conjugate`, :meth:`fenchel_young` and the sensitivity to
         ``|y|`` with the energy ``W(ρ − y)`` and the conjugate ``W*(p)`` evaluated once each
         (the separate calls evaluate each twice): the same operations, the same numbers."""
         yy, Q, r, p = self._pair(y, q)
-        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-            w = self.eos.energy_density(r)
-            w_conj = self.eos.conjugate(p)
-            value = float(np.sum(self.area * (w - self.w0 - yy * self.phi)))
-            conjugate = float(np.sum((Q + self.area * self.phi) * self.rho)
-                              + self.area * np.sum(w_conj + self.w0))  # fmt: skip
-            terms = w + w_conj - r * p
-        if np.all(np.isfinite(terms)):
-            fenchel_young = float(self.area * np.sum(np.maximum(terms, 0.0)))
-        else:
-            fenchel_young = np.inf
-        return (value, conjugate, fenchel_young,
+        w, w_conj = self._energy(r), self._energy_conjugate(p)
+        return (self._value_from(w, yy), self._conjugate_from(Q, w_conj),
+                self._fenchel_young_from(w, w_conj, r, p),
                 self.sensitivity(np.abs(np.asarray(y, dtype=np.float64))))  # fmt: skip
 
     def project(self, q):

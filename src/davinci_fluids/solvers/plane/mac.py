@@ -342,7 +342,9 @@ class MacLayout:
     @cached_property
     def strain_norm_bound(self) -> float:
         """:meth:`SparseOperator.norm_bound` of :meth:`strain_operator` (fixed per grid)."""
-        return SparseOperator(self.strain_operator()).norm_bound()
+        transpose, magnitude = self.strain_transpose_and_magnitude
+        return SparseOperator(self.strain_operator(), transpose=transpose,
+                              magnitude=magnitude).norm_bound()  # fmt: skip
 
     @cached_property
     def strain_stencil(self) -> StrainStencil:
@@ -567,18 +569,16 @@ class StrainOperator(SparseOperator):
     (whose readable twin are this matrix's own products)."""
 
     def __init__(self, layout: MacLayout, factor: float):
-        matrix = layout.strain_operator() * factor
-        transpose, magnitude = layout.strain_transpose_and_magnitude
         factor = float(factor)
+        matrix = layout.strain_operator() * factor
+        cached = {}
         if factor > 0:
             # the transpose and |·| of the grid's matrix, scaled: the same entries as those of
             # the scaled matrix (b·f, |b|·f = |b·f| for f > 0), without rebuilding them each step
-            super().__init__(matrix, range_shape=(matrix.shape[0] // NODE_COMPONENTS,
-                                                  NODE_COMPONENTS),
-                             transpose=transpose * factor, magnitude=magnitude * factor)  # fmt: skip
-        else:
-            super().__init__(matrix, range_shape=(matrix.shape[0] // NODE_COMPONENTS,
-                                                  NODE_COMPONENTS))  # fmt: skip
+            transpose, magnitude = layout.strain_transpose_and_magnitude
+            cached = {"transpose": transpose * factor, "magnitude": magnitude * factor}
+        super().__init__(matrix, range_shape=(matrix.shape[0] // NODE_COMPONENTS,
+                                              NODE_COMPONENTS), **cached)  # fmt: skip
         self.stencil = layout.strain_stencil
         self.factor = factor
 
