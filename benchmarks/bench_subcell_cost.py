@@ -1,4 +1,5 @@
-"""Duct run cost with and without the sub-cell plug edges, side by side (same process)."""
+"""Duct run cost with and without the sub-cell plug edges and shape moments, side by side (same
+process)."""
 
 import time
 import tomllib
@@ -11,6 +12,7 @@ import davinci_fluids.analysis.plugs2d as P
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "duct_paraboloid.toml"
 real = P.subcell_plug_fraction
+real_shape = P.subcell_shape
 
 
 def cheap(u, plug, mask, dx, dy, periodic=(False, False)):
@@ -18,18 +20,24 @@ def cheap(u, plug, mask, dx, dy, periodic=(False, False)):
     return np.asarray(plug, float)
 
 
+def no_shape(*args, **kwargs):
+    """No shape moments (the table as before them)."""
+    return float("nan"), float("nan")
+
+
 cfg = tomllib.loads(EXAMPLE.read_text())
 cfg["output"] = {"figures": False}
 for cells in (64, 128):
     cfg["geometry"]["cells"] = [cells, cells]
     res = {}
-    for name, fn in (
-        ("cells only", cheap),
-        ("sub-cell", real),
-        ("cells only ", cheap),
-        ("sub-cell ", real),
+    for name, fn, shape in (
+        ("cells only", cheap, no_shape),
+        ("sub-cell", real, real_shape),
+        ("cells only ", cheap, no_shape),
+        ("sub-cell ", real, real_shape),
     ):
         P.subcell_plug_fraction = fn
+        P.subcell_shape = shape
         t0 = time.perf_counter()
         ds = dv.run(cfg)
         res.setdefault(name.strip(), []).append(time.perf_counter() - t0)

@@ -187,7 +187,8 @@ def test_plug_table_geometry_mass_and_wall_contact():
     assert c["touches_wall"] == 1 and d["touches_wall"] == 0
     assert np.isnan(d["friction_force"]) and np.isnan(d["acceleration"])  # t = 0
     keys = ["time", "plug_id", "area", "equivalent_radius", "subcell_area",
-            "subcell_equivalent_radius", "subcell_perimeter", "centroid_x", "centroid_y",
+            "subcell_equivalent_radius", "subcell_perimeter", "subcell_aspect_ratio",
+            "subcell_orientation", "centroid_x", "centroid_y",
             "bbox_x0", "bbox_x1", "bbox_y0", "bbox_y1", "cells", "velocity", "mass",
             "friction_force", "acceleration", "touches_wall"]  # fmt: skip
     assert list(d) == keys
@@ -215,6 +216,12 @@ def test_centroid_and_box_across_a_periodic_edge():
     ids2 = find_plugs_2d(u2, mask, periodic=(True, False))
     (r2,) = plug_table_2d(1.0, u2, ids2, mask, x, y, dx, dy, 1.0, periodic=(True, False))
     assert min(r2["centroid_x"], 1.2 - r2["centroid_x"]) < 1e-12
+    # the same block and field moved off the edge has the same shape (nearest images)
+    shift = 5
+    r_off = plug_table_2d(1.0, np.roll(u2, shift, axis=1), np.roll(ids2, shift, axis=1), mask,
+                          x, y, dx, dy, 1.0, periodic=(True, False))[0]  # fmt: skip
+    for key in ("subcell_aspect_ratio", "subcell_orientation"):
+        assert np.isfinite(r2[key]) and r2[key] == pytest.approx(r_off[key], rel=1e-12)
     # a full band around the periodic direction: the whole box
     band = np.zeros(u.shape, bool)
     band[4:7, :] = True  # three rows: the middle row has ∇v = 0 in both directions
@@ -225,6 +232,7 @@ def test_centroid_and_box_across_a_periodic_edge():
         periodic=(True, False),
     )  # fmt: skip
     assert (r3["bbox_x0"], r3["bbox_x1"]) == pytest.approx((0.0, 1.2))
+    assert np.isnan(r3["subcell_aspect_ratio"]) and np.isnan(r3["subcell_orientation"])
 
 
 def test_friction_force_is_the_boundary_flux_and_accel_is_force_over_mass():

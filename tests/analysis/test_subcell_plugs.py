@@ -12,11 +12,13 @@ import functools
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy.ndimage import map_coordinates
 
 import davinci_fluids as dv
 from davinci_fluids.analysis.plug_table import plug_table
-from davinci_fluids.analysis.plugs2d import subcell_plug_fraction
+from davinci_fluids.analysis.plugs2d import subcell_plug_fraction, subcell_shape
 
 pytestmark = pytest.mark.exact
 
@@ -121,46 +123,66 @@ def test_the_fraction_is_exact_for_a_plug_in_an_exactly_quadratic_outer_field():
         assert area == pytest.approx(np.pi * radius**2, rel=0.01)
 
 
+#: the elliptic plug's window: from t = 0.125 to 1, over which it doubles in size (R ∝ t^⅓);
+#: from there on its short semi-axis spans at least 9 cells at 128²
+ELLIPSE_WINDOW = (0.125, 1.0)
+
+
 @functools.cache
-def _elliptic_ratios(cells: int) -> tuple[np.ndarray, np.ndarray]:
-    """Aspect ratio (x half-extent over y half-extent, rays along the axes) of the central plug
-    of v₀ = 1 − (2x² + y²) in the free disc, at t = 0.05 … 0.25: sub-cell and fused cells."""
-    ds = dv.run(_disc_config(cells, "1 - (2*x**2 + y**2)", 6))
+def _elliptic_shapes(cells: int) -> dict[str, np.ndarray]:
+    """The central plug of v₀ = 1 − (2x² + y²) in the free disc, t = 1/16 … 1: its aspect
+    ratio and orientation from the plug table (moments of the sub-cell region), the same
+    moments of the fused cells, and the ray ratio (x half-extent over y half-extent along
+    the axes) of the sub-cell fraction."""
+    cfg = _disc_config(cells, "1 - (2*x**2 + y**2)", 17)
+    cfg["run"]["t_end"] = 1.0
+    ds = dv.run(cfg)
+    table = plug_table(ds)
     x, y = ds.x.values, ds.y.values
     X, Y = np.meshgrid(x, y)
     h = float(x[1] - x[0])
-    sub, fused = [], []
+    out: dict[str, list] = {k: [] for k in ("time", "aspect", "orientation", "fused", "rays")}
     for j in range(1, ds.sizes["time"]):
+        t = float(ds.time.values[j])
         ids = ds.plug_id.values[j]
-        plug = ids == ids[cells // 2, cells // 2]
+        pid = ids[cells // 2, cells // 2]
+        k = int(np.flatnonzero((table["time"] == t) & (table["plug_id"] == pid))[0])
+        plug = ids == pid
         frac = subcell_plug_fraction(ds.velocity.values[j], plug, np.hypot(X, Y) < 1.0, h, h)
-        for field, out in ((frac, sub), (plug, fused)):
-            a_x = _ray_radius(field, x, y, h, [0.0, np.pi])
-            a_y = _ray_radius(field, x, y, h, [np.pi / 2, -np.pi / 2])
-            out.append(a_x / a_y)
-    return np.array(sub), np.array(fused)
+        cx, cy = table["centroid_x"][k], table["centroid_y"][k]
+        out["time"].append(t)
+        out["aspect"].append(table["subcell_aspect_ratio"][k])
+        out["orientation"].append(table["subcell_orientation"][k])
+        out["fused"].append(subcell_shape(plug.astype(float), cx, cy, x, y, h, h)[0])
+        out["rays"].append(_ray_radius(frac, x, y, h, [0.0, np.pi])
+                           / _ray_radius(frac, x, y, h, [np.pi / 2, -np.pi / 2]))  # fmt: skip
+    return {k: np.array(v) for k, v in out.items()}
 
 
 def _spread(r: np.ndarray) -> float:
     return float(np.ptp(r) / np.mean(r))
 
 
+def _in_window(shapes: dict[str, np.ndarray], key: str) -> np.ndarray:
+    t = shapes["time"]
+    return shapes[key][(t >= ELLIPSE_WINDOW[0] - 1e-9) & (t <= ELLIPSE_WINDOW[1] + 1e-9)]
+
+
 @pytest.mark.slow
-def test_an_elliptic_plug_keeps_its_shape_better_measured_subcell():
+@pytest.mark.parametrize("cells", [128, 256])
+def test_an_elliptic_plug_keeps_its_aspect_ratio_within_2_percent(cells):
     """The plug of an exactly quadratic maximum is self-similar (THEORY.md §4.4: the flow is
-    invariant under x → bx, t → b³t, v → b²v): its aspect ratio is constant in time.  At 128²
-    the sub-cell ratio spreads by 4.4 % over t ∈ [0.05, 0.25], the fused cells' by 13 %."""
-    sub, fused = _elliptic_ratios(128)
-    assert _spread(sub) < 0.5 * _spread(fused)
-    assert np.all((sub > 0.7) & (sub < 1.0))  # narrower along the more curved x
-
-
-@pytest.mark.slow
-def test_an_elliptic_plug_keeps_its_aspect_ratio_within_2_percent_at_256():
-    """At 256² the sub-cell aspect ratio stays within 2 % over the run (1.1 % measured;
-    the fused cells: 6.3 %)."""
-    sub, _ = _elliptic_ratios(256)
-    assert _spread(sub) <= 0.02
+    invariant under x → bx, t → b³t, v → b²v): its aspect ratio is constant in time.  Over
+    t ∈ [0.125, 1] (the plug doubles in size) the sub-cell aspect ratio spreads by 1.2 % at
+    128² and 0.5 % at 256² (the fused cells' moments: 6.6 % and 1.2 %); its major axis is y,
+    the less curved direction.  Earlier, while the short semi-axis spans fewer than 9 cells at
+    128², the ratio is low by up to 4 % (docs/duct.md, "Plug growth")."""
+    shapes = _elliptic_shapes(cells)
+    aspect = _in_window(shapes, "aspect")
+    assert _spread(aspect) <= 0.02
+    assert _spread(aspect) < _spread(_in_window(shapes, "fused"))
+    assert np.all((aspect > 0.8) & (aspect < 0.9))  # narrower along the more curved x
+    assert np.allclose(np.abs(_in_window(shapes, "orientation")), np.pi / 2, atol=0.01)
 
 
 @pytest.mark.slow
@@ -184,3 +206,48 @@ def test_the_subcell_edge_moves_at_the_law_s_speed():
         assert plug_table(ds)["subcell_perimeter"][k] == pytest.approx(
             2 * np.pi * radius, rel=0.02
         )
+
+
+@settings(max_examples=60, deadline=None)
+@given(a=st.integers(1, 12), b=st.integers(1, 12), i0=st.integers(0, 19), j0=st.integers(0, 15),
+       periodic=st.booleans())  # fmt: skip
+def test_the_shape_of_a_rectangle_of_whole_cells_is_exact(a, b, i0, j0, periodic):
+    """A plug of a × b whole cells has the moments of the rectangle (each cell's own moment
+    included), so its aspect ratio is min(a, b)/max(a, b) to round-off and its major axis the
+    longer side; across a periodic edge it is the same plug."""
+    nx, ny, h = 20, 16, 0.1
+    x = (np.arange(nx) + 0.5) * h
+    y = (np.arange(ny) + 0.5) * h
+    fraction = np.zeros((ny, nx))
+    if not periodic:
+        i0, j0 = min(i0, nx - a), min(j0, ny - b)
+    rows, cols = (np.arange(j0, j0 + b) % ny), (np.arange(i0, i0 + a) % nx)
+    fraction[np.ix_(rows, cols)] = 1.0
+    cx = ((i0 + 0.5 * a) * h) % (nx * h)
+    cy = ((j0 + 0.5 * b) * h) % (ny * h)
+    aspect, orientation = subcell_shape(fraction, cx, cy, x, y, h, h, (periodic, periodic))
+    assert aspect == pytest.approx(min(a, b) / max(a, b), rel=1e-12)
+    if a == b:
+        assert np.isnan(orientation)
+    else:
+        assert abs(orientation) == pytest.approx(0.0 if a > b else np.pi / 2, abs=1e-12)
+
+
+def test_the_shape_of_a_rotated_ellipse():
+    """The fraction of a sampled ellipse of semi-axes 0.3 and 0.6 rotated by 30°: aspect
+    0.5 and orientation 30° to the sampling (16² points per cell, 80² cells); a band along a
+    periodic axis has no shape."""
+    n, h, sub = 80, 2.0 / 80, 16
+    x = (np.arange(n) + 0.5) * h - 1.0
+    offsets = ((np.arange(sub) + 0.5) / sub - 0.5) * h
+    fine = (x[:, None] + offsets[None, :]).ravel()
+    FX, FY = np.meshgrid(fine, fine)
+    c, s = np.cos(np.pi / 6), np.sin(np.pi / 6)
+    inside = ((c * FX + s * FY) / 0.6) ** 2 + ((-s * FX + c * FY) / 0.3) ** 2 <= 1.0
+    fraction = inside.reshape(n, sub, n, sub).mean(axis=(1, 3))
+    aspect, orientation = subcell_shape(fraction, 0.0, 0.0, x, x, h, h)
+    assert aspect == pytest.approx(0.5, rel=2e-3)
+    assert orientation == pytest.approx(np.pi / 6, abs=2e-3)
+    band = np.zeros((n, n))
+    band[30:40, :] = 1.0
+    assert np.isnan(subcell_shape(band, 0.0, 0.0, x, x, h, h, (True, False), (True, False))[0])

@@ -429,7 +429,9 @@ def plug_table_2d(
         ``equivalent_radius`` √(area/π) [m], ``subcell_area`` [m²] and
         ``subcell_equivalent_radius`` [m] (the area inside the level set of the outer field,
         :func:`subcell_plug_fraction`), ``subcell_perimeter`` [m] (the isotropic total
-        variation of that fraction field), ``centroid_x``, ``centroid_y`` [m],
+        variation of that fraction field), ``subcell_aspect_ratio`` and
+        ``subcell_orientation`` [rad] (the shape of the sub-cell region from its second
+        moments, :func:`subcell_shape`), ``centroid_x``, ``centroid_y`` [m],
         ``bbox_x0``, ``bbox_x1``, ``bbox_y0``, ``bbox_y1`` [m] (cell-face extents; across a
         periodic edge x0 > x1), ``cells``, ``velocity`` [m s⁻¹] (the plug's value; the
         mass-weighted mean if its cells are not bitwise equal), ``mass`` [kg m⁻¹]
@@ -480,6 +482,9 @@ def plug_table_2d(
         # field (central differences, the field changing from 1 to 0 over about a cell)
         gy, gx = np.gradient(fraction, dy, dx)
         subcell_perimeter = float(np.sum(np.hypot(gx, gy))) * dx * dy
+        aspect, orientation = subcell_shape(fraction, cx, cy, x, y, dx, dy, periodic,
+                                            spans=(np.unique(ii).size == nx and px,
+                                                   np.unique(jj).size == ny and py))  # fmt: skip
         rows.append(
             dict(
                 time=float(time), plug_id=int(pid), area=area,
@@ -487,6 +492,7 @@ def plug_table_2d(
                 subcell_area=subcell_area,
                 subcell_equivalent_radius=float(np.sqrt(subcell_area / np.pi)),
                 subcell_perimeter=subcell_perimeter,
+                subcell_aspect_ratio=aspect, subcell_orientation=orientation,
                 centroid_x=cx, centroid_y=cy, bbox_x0=bx0, bbox_x1=bx1, bbox_y0=by0,
                 bbox_y1=by1, cells=ncell, velocity=velocity, mass=plug_mass,
                 friction_force=friction, acceleration=accel,
@@ -494,6 +500,81 @@ def plug_table_2d(
             )
         )  # fmt: skip
     return rows
+
+
+def subcell_shape(
+    fraction: np.ndarray,
+    cx: float,
+    cy: float,
+    x: np.ndarray,
+    y: np.ndarray,
+    dx: float,
+    dy: float,
+    periodic: Periodic = (False, False),
+    spans: tuple[bool, bool] = (False, False),
+) -> tuple[float, float]:
+    r"""Aspect ratio and orientation of a plug from the second moments of its sub-cell
+    fraction field (issue 11).
+
+    With φ the fraction of each cell inside the plug (:func:`subcell_plug_fraction`) and
+    (ξ, η) = (x − c_x, y − c_y) the offsets of the cell centres from the plug's centroid
+    (nearest periodic image), the inertia tensor
+
+    .. math::
+
+        J = \sum_{\text{cells}} φ \begin{pmatrix} ξ^2 & ξη \\ ξη & η^2 \end{pmatrix}
+
+    has eigenvalues λ₁ ≤ λ₂.  The aspect ratio is √(λ₁/λ₂) ∈ (0, 1] (1: as round as a disc
+    or a square; an ellipse of semi-axes a ≤ b gives exactly a/b), and the orientation is the
+    angle of the major axis (the eigenvector of λ₂) from the x axis, in (−π/2, π/2] [rad];
+    it is NaN for a round plug (λ₁ = λ₂: no major axis).  Both are invariant under a uniform
+    scaling of the plug, so a self-similar plug (THEORY.md §4.4) keeps them constant in time.
+    They use every cell of the edge, so they are far less noisy than extents along a few
+    rays (docs/duct.md, "Plug analysis").  A plug that meets every row or column along a
+    periodic axis (``spans``: a band) has no finite moments there: both are NaN.
+
+    Each cell's own moments (Δx²/12, Δy²/12 per unit fraction, exact for a whole cell) are
+    added to the diagonal, so a plug made of whole cells gets the moments of its union of
+    squares exactly.
+
+    Parameters
+    ----------
+    fraction : (ny, nx) fractions in [0, 1] (0 outside the plug's edge band).
+    cx, cy : the plug's centroid [m] (:func:`plug_table_2d`'s, periodic images allowed).
+    x, y : cell centres [m], shapes (nx,), (ny,).
+    dx, dy : cell sizes [m].
+    periodic : periodic in (x, y): offsets to the nearest image.
+    spans : the plug meets every column (x) or row (y) along a periodic axis.
+
+    Returns
+    -------
+    (aspect_ratio, orientation) : dimensionless, rad.
+    """
+    if spans[0] or spans[1]:
+        return float("nan"), float("nan")
+    fraction = np.asarray(fraction, dtype=float)
+    x = np.asarray(x, dtype=float)
+    y = np.asarray(y, dtype=float)
+    offsets = []
+    for centres, c, h, per in ((x, cx, dx, periodic[0]), (y, cy, dy, periodic[1])):
+        d = centres - c
+        if per:
+            length = centres.size * h
+            d = (d + 0.5 * length) % length - 0.5 * length
+        offsets.append(d)
+    xi, eta = np.meshgrid(offsets[0], offsets[1])
+    total = float(np.sum(fraction))
+    jxx = float(np.sum(fraction * xi * xi)) + total * dx * dx / 12.0
+    jyy = float(np.sum(fraction * eta * eta)) + total * dy * dy / 12.0
+    jxy = float(np.sum(fraction * xi * eta))
+    lam_small, lam_large = np.linalg.eigvalsh(np.array([[jxx, jxy], [jxy, jyy]]))
+    if not lam_large > 0.0:
+        return float("nan"), float("nan")
+    aspect = float(np.sqrt(max(lam_small, 0.0) / lam_large))
+    if lam_large - lam_small <= 1e-12 * lam_large:
+        return aspect, float("nan")
+    # the direction that maximises eᵀJe: 2θ = atan2(2 J_xy, J_xx − J_yy), θ ∈ (−π/2, π/2]
+    return aspect, 0.5 * float(np.arctan2(2.0 * jxy, jxx - jyy))
 
 
 def _psi_direction(u: np.ndarray, mask: np.ndarray, h: float, axis: int, per: bool) -> np.ndarray:

@@ -31,6 +31,8 @@ PLUG_COLUMNS_2D = {
     "subcell_area": ("m2", "plug area inside its sub-cell edge"),
     "subcell_equivalent_radius": ("m", "radius of the disc of the sub-cell area"),
     "subcell_perimeter": ("m", "perimeter of the sub-cell edge"),
+    "subcell_aspect_ratio": ("1", "minor over major axis of the sub-cell region (moments)"),
+    "subcell_orientation": ("rad", "angle of the sub-cell region's major axis from x"),
     "centroid_x": ("m", "plug centroid x"),
     "centroid_y": ("m", "plug centroid y"),
     "bbox_x0": ("m", "bounding box: smallest x"),
