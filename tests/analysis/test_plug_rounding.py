@@ -58,15 +58,21 @@ def _event_kinds(ds) -> list[str]:
     return [kind for _, kind, _ in json.loads(ds.attrs["events"])]
 
 
-@pytest.mark.parametrize("cells", [100, 200, 400])
+@pytest.mark.parametrize("cells", [100, 200, 400, 800])
 def test_a_plug_at_capacity_stays_one_plug_at_every_resolution(cells):
+    """The issue's case at t = 0.15.  Note: the issue saw "one rigid plug, nearly stopped
+    (v ≈ 2.1e-6)" reported as 11–30 plugs.  The discrete flow there has two rigid regions,
+    not one: the bottom quarter is held by the fixed wall and is exactly at rest, and the rest
+    of the channel still slides at about 1/(3N²) (2.1e-6 at N = 400).  Their speeds differ by
+    far more than any rounding, so two plugs is the right answer, at every N; one step later
+    the sliding region stops too and the whole channel is one plug."""
     ds = _run(cells)
     times = ds.time.values
     j = int(np.argmin(np.abs(times - 0.15)))
     v = ds.velocity.values[j]
-    # t = 0.15: the discrete flow has two rigid regions (THE ISSUE SAID ONE, see the note
-    # below): the bottom quarter stuck to the fixed wall, exactly at rest, and the rest of the
-    # channel still sliding at a speed that vanishes as the grid is refined (1/(3N²) here)
+    # t = 0.15: two rigid regions (the docstring's note): the bottom quarter stuck to the
+    # fixed wall, exactly at rest, and the rest of the channel still sliding at a speed that
+    # vanishes as the grid is refined (1/(3N²) here)
     plugs = _plugs(ds, j)
     assert len(plugs) == 2
     rest, sliding = sorted(plugs, key=lambda c: c[0])
@@ -98,6 +104,39 @@ def test_a_plug_slowed_to_1e_9_stays_one_plug():
     np.testing.assert_allclose(v[sliding[0]], 1e-9, rtol=1e-4)
     np.testing.assert_array_equal(shifted.plug_id.values, base.plug_id.values)
     assert "split" not in _event_kinds(shifted)
+
+
+def _fixed_walls(t_end: float, snapshots: int) -> dict:
+    """The issue's channel with both walls at rest (γ_w = 0.5), N = 200, dt = 0.1/N."""
+    cfg = _moving_wall(200)
+    cfg["walls"] = {"type": "frictional", "friction": 0.5}
+    cfg["run"] = {"t_end": t_end, "dt": 0.1 / 200, "snapshots": snapshots}
+    return cfg
+
+
+@pytest.mark.parametrize("speed", [1e-9, 1e-12])
+def test_a_plug_decelerating_between_fixed_walls_stays_one_plug_down_to_tiny_speeds(speed):
+    """Between walls at rest every speed in the channel is the plug's own, so a tolerance
+    scaled by the current speed would be ≈ Nε·speed (1e-23 at 1e-9), far below the rounding
+    its O(1) past left in it.  The run is stopped when the sliding plug is at ``speed`` (its
+    deceleration measured on a first run); it is one bitwise-uniform plug, next to the part
+    held at rest by the bottom wall, and no split was reported."""
+    first = dv.run(_fixed_walls(0.3, 601))
+    top = np.abs(first.velocity.values).max(axis=1)
+    k = int(np.flatnonzero(top > 0)[-1])  # the last snapshot in motion
+    t = first.time.values
+    decel = (top[k - 1] - top[k]) / (t[k] - t[k - 1])  # uniform: one plug slides
+    ds = dv.run(_fixed_walls(float(t[k] + (top[k] - speed) / decel), 2))
+    v = ds.velocity.values[-1]
+    moving = v != 0.0
+    assert 0 < np.count_nonzero(moving) < v.size
+    np.testing.assert_allclose(v[moving].max(), speed, rtol=0.05)
+    plugs = _plugs(ds, -1)
+    assert len(plugs) == 2  # at rest, and sliding
+    sliding = [c for c in plugs if np.any(moving[c])]
+    assert len(sliding) == 1 and np.array_equal(sliding[0], np.flatnonzero(moving))
+    assert np.ptp(v[moving]) == 0.0
+    assert "split" not in _event_kinds(ds)
 
 
 # --- the polish itself ----------------------------------------------------------------------

@@ -186,6 +186,15 @@ def test_an_elliptic_plug_keeps_its_aspect_ratio_within_2_percent(cells):
 
 
 @pytest.mark.slow
+def test_the_elliptic_plug_s_aspect_ratio_converges():
+    """The two grids' ratios over the window agree to 0.5 % (means 0.863 and 0.863; at 512²
+    0.861–0.863 over t ∈ [0.1, 0.25], docs/duct.md): the constant is the shape's, not the
+    grid's."""
+    coarse, fine = (_in_window(_elliptic_shapes(n), "aspect") for n in (128, 256))
+    assert np.mean(coarse) == pytest.approx(np.mean(fine), rel=0.005)
+
+
+@pytest.mark.slow
 def test_the_subcell_edge_moves_at_the_law_s_speed():
     """The mean normal speed of the sub-cell edge (its area rate over its perimeter, centred
     differences over ±0.025 s) against dR/dt = R/(3t): −1.5 % at t = 0.125 and +0.6 % at
@@ -223,8 +232,9 @@ def test_the_shape_of_a_rectangle_of_whole_cells_is_exact(a, b, i0, j0, periodic
         i0, j0 = min(i0, nx - a), min(j0, ny - b)
     rows, cols = (np.arange(j0, j0 + b) % ny), (np.arange(i0, i0 + a) % nx)
     fraction[np.ix_(rows, cols)] = 1.0
-    cx = ((i0 + 0.5 * a) * h) % (nx * h)
-    cy = ((j0 + 0.5 * b) * h) % (ny * h)
+    # the reference point a cell and a half off the centre: the moments are central anyway
+    cx = ((i0 + 0.5 * a + 1.5) * h) % (nx * h)
+    cy = ((j0 + 0.5 * b - 1.5) * h) % (ny * h)
     aspect, orientation = subcell_shape(fraction, cx, cy, x, y, h, h, (periodic, periodic))
     assert aspect == pytest.approx(min(a, b) / max(a, b), rel=1e-12)
     if a == b:
@@ -248,6 +258,13 @@ def test_the_shape_of_a_rotated_ellipse():
     aspect, orientation = subcell_shape(fraction, 0.0, 0.0, x, x, h, h)
     assert aspect == pytest.approx(0.5, rel=2e-3)
     assert orientation == pytest.approx(np.pi / 6, abs=2e-3)
+    # the moments are about the region's own centroid: a reference point a few cells off (as
+    # a plug's cell centroid is off its sub-cell centroid) changes nothing but round-off
+    for ref in ((0.07, -0.05), (-0.2, 0.13)):
+        moved = subcell_shape(fraction, *ref, x, x, h, h)
+        assert moved == pytest.approx((aspect, orientation), rel=1e-12)
+        moved = subcell_shape(fraction, *ref, x, x, h, h, (True, True))  # far from the edges
+        assert moved == pytest.approx((aspect, orientation), rel=1e-12)
     band = np.zeros((n, n))
     band[30:40, :] = 1.0
     assert np.isnan(subcell_shape(band, 0.0, 0.0, x, x, h, h, (True, False), (True, False))[0])

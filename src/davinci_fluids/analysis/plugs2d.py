@@ -502,6 +502,10 @@ def plug_table_2d(
     return rows
 
 
+#: :func:`subcell_shape`: eigenvalues closer than this (relative) leave the axis undefined
+ROUND_PLUG = 1e-3
+
+
 def subcell_shape(
     fraction: np.ndarray,
     cx: float,
@@ -516,31 +520,36 @@ def subcell_shape(
     r"""Aspect ratio and orientation of a plug from the second moments of its sub-cell
     fraction field (issue 11).
 
-    With φ the fraction of each cell inside the plug (:func:`subcell_plug_fraction`) and
-    (ξ, η) = (x − c_x, y − c_y) the offsets of the cell centres from the plug's centroid
-    (nearest periodic image), the inertia tensor
+    With φ the fraction of each cell inside the plug (:func:`subcell_plug_fraction`),
+    (ξ, η) the offsets of the cell centres from a reference point (c_x, c_y) near the plug
+    (its cells' centroid; nearest periodic image) and (ξ̄, η̄) = Σ φ (ξ, η) / Σ φ the offset
+    of the sub-cell region's own centroid, the central inertia tensor
 
     .. math::
 
-        J = \sum_{\text{cells}} φ \begin{pmatrix} ξ^2 & ξη \\ ξη & η^2 \end{pmatrix}
+        J = \sum_{\text{cells}} φ \begin{pmatrix} (ξ - ξ̄)^2 & (ξ - ξ̄)(η - η̄) \\
+            (ξ - ξ̄)(η - η̄) & (η - η̄)^2 \end{pmatrix}
+            + \sum φ \begin{pmatrix} Δx^2/12 & 0 \\ 0 & Δy^2/12 \end{pmatrix}
 
-    has eigenvalues λ₁ ≤ λ₂.  The aspect ratio is √(λ₁/λ₂) ∈ (0, 1] (1: as round as a disc
-    or a square; an ellipse of semi-axes a ≤ b gives exactly a/b), and the orientation is the
-    angle of the major axis (the eigenvector of λ₂) from the x axis, in (−π/2, π/2] [rad];
-    it is NaN for a round plug (λ₁ = λ₂: no major axis).  Both are invariant under a uniform
-    scaling of the plug, so a self-similar plug (THEORY.md §4.4) keeps them constant in time.
-    They use every cell of the edge, so they are far less noisy than extents along a few
-    rays (docs/duct.md, "Plug analysis").  A plug that meets every row or column along a
-    periodic axis (``spans``: a band) has no finite moments there: both are NaN.
-
-    Each cell's own moments (Δx²/12, Δy²/12 per unit fraction, exact for a whole cell) are
-    added to the diagonal, so a plug made of whole cells gets the moments of its union of
-    squares exactly.
+    has eigenvalues λ₁ ≤ λ₂.  The second sum is each cell's own moment, exact for a whole
+    cell, so a plug made of whole cells gets the moments of its union of squares exactly.
+    The aspect ratio is √(λ₁/λ₂) ∈ (0, 1] (1: as round as a disc or a square; an ellipse of
+    semi-axes a ≤ b gives exactly a/b), and the orientation is the angle of the major axis
+    (the eigenvector of λ₂) from the x axis, in (−π/2, π/2] [rad].  An axis has no sign, so
+    a major axis near the y axis may read either side of ±π/2.  The orientation is NaN for a
+    plug rounder than λ₂ − λ₁ ≤ 10⁻³ λ₂ (aspect ratio above 0.9995), whose axis is below
+    what the sub-cell edge resolves (the ratio of a self-similar plug moves by up to 0.35 %
+    between snapshots at 128², docs/duct.md).  Both are invariant under a uniform scaling of
+    the plug, so a self-similar plug (THEORY.md §4.4) keeps them constant in time.  They use
+    every cell of the edge, so they are far less noisy than extents along a few rays.  A plug
+    that meets every row or column along a periodic axis (``spans``: a band) has no finite
+    moments there: both are NaN.
 
     Parameters
     ----------
     fraction : (ny, nx) fractions in [0, 1] (0 outside the plug's edge band).
-    cx, cy : the plug's centroid [m] (:func:`plug_table_2d`'s, periodic images allowed).
+    cx, cy : the reference point [m], within about half the box of the plug along a periodic
+        axis (:func:`plug_table_2d` passes its cells' centroid).
     x, y : cell centres [m], shapes (nx,), (ny,).
     dx, dy : cell sizes [m].
     periodic : periodic in (x, y): offsets to the nearest image.
@@ -553,25 +562,26 @@ def subcell_shape(
     if spans[0] or spans[1]:
         return float("nan"), float("nan")
     fraction = np.asarray(fraction, dtype=float)
-    x = np.asarray(x, dtype=float)
-    y = np.asarray(y, dtype=float)
+    total = float(np.sum(fraction))
+    if not total > 0.0:
+        return float("nan"), float("nan")
     offsets = []
     for centres, c, h, per in ((x, cx, dx, periodic[0]), (y, cy, dy, periodic[1])):
-        d = centres - c
+        d = np.asarray(centres, dtype=float) - c
         if per:
-            length = centres.size * h
+            length = d.size * h
             d = (d + 0.5 * length) % length - 0.5 * length
         offsets.append(d)
     xi, eta = np.meshgrid(offsets[0], offsets[1])
-    total = float(np.sum(fraction))
+    # about the sub-cell region's own centroid, not the reference point
+    xi = xi - float(np.sum(fraction * xi)) / total
+    eta = eta - float(np.sum(fraction * eta)) / total
     jxx = float(np.sum(fraction * xi * xi)) + total * dx * dx / 12.0
     jyy = float(np.sum(fraction * eta * eta)) + total * dy * dy / 12.0
     jxy = float(np.sum(fraction * xi * eta))
     lam_small, lam_large = np.linalg.eigvalsh(np.array([[jxx, jxy], [jxy, jyy]]))
-    if not lam_large > 0.0:
-        return float("nan"), float("nan")
     aspect = float(np.sqrt(max(lam_small, 0.0) / lam_large))
-    if lam_large - lam_small <= 1e-12 * lam_large:
+    if lam_large - lam_small <= ROUND_PLUG * lam_large:
         return aspect, float("nan")
     # the direction that maximises eᵀJe: 2θ = atan2(2 J_xy, J_xx − J_yy), θ ∈ (−π/2, π/2]
     return aspect, 0.5 * float(np.arctan2(2.0 * jxy, jxx - jyy))
