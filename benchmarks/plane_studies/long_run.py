@@ -19,6 +19,7 @@ from common import BUMP, plane_solver, run_plane
 import davinci_fluids.solvers.plane.solver as plane_solver_mod
 
 n, steps = int(sys.argv[1]), int(sys.argv[2])
+progress = False
 times: list[float] = []
 step = plane_solver_mod.PlaneSolver.step
 
@@ -29,12 +30,15 @@ def timed(self, *args, **kwargs):
         return step(self, *args, **kwargs)
     finally:
         times.append(time.perf_counter() - t0)
+        if progress:  # a long run says how far it got, step by step
+            print(f"step {len(times)}: {times[-1]:.2f} s", flush=True)
 
 
 plane_solver_mod.PlaneSolver.step = timed
 warm = plane_solver((8, 8), friction=0.3, tolerance=1e-6)  # imports and numba's cache
 run_plane(warm, BUMP, t_end=0.01, dt=0.01)
 times.clear()
+progress = steps > 20
 solver = plane_solver((n, n), friction=0.3, tolerance=1e-6)
 dt = 0.9 * 0.4 / n / 1.5
 t0 = time.perf_counter()
