@@ -26,12 +26,16 @@ step = plane_solver_mod.PlaneSolver.step
 
 def timed(self, *args, **kwargs):
     t0 = time.perf_counter()
+    report = None
     try:
-        return step(self, *args, **kwargs)
+        report = step(self, *args, **kwargs)
+        return report
     finally:
         times.append(time.perf_counter() - t0)
-        if progress:  # a long run says how far it got, step by step
-            print(f"step {len(times)}: {times[-1]:.2f} s", flush=True)
+        if progress and report is not None:  # a long run says how far it got, step by step
+            cert, terms = report.certificate, report.terms
+            print(f"step {len(times)}: {times[-1]:.2f} s, {cert.iterations} iterations, "
+                  f"{float(terms['substeps'].values):.0f} substeps, gap {cert.gap:.2e}", flush=True)  # fmt: skip
 
 
 plane_solver_mod.PlaneSolver.step = timed

@@ -113,3 +113,52 @@ def test_a_uniform_translation_is_certified_at_the_round_off_floor():
     assert np.array_equal(rep.velocity["face_velocity_x"], state["face_velocity_x"])
     assert np.array_equal(rep.velocity["face_velocity_y"], state["face_velocity_y"])
     assert np.array_equal(rep.velocity["density"], state["density"])
+
+
+def test_a_jammed_box_is_certified_against_the_pressure_friction_holds():
+    """A jammed flow has no relative motion, but the pressure gradient that friction holds
+    does not vanish.  The frame-invariant velocity scale is floored by the speed that held
+    force gives in one step (``implicit.pressure_force_speed``, from the warm start): the
+    steps after the first are certified against that scale, not at float64's round-off, the
+    translation stays exactly uniform (the rigid polish) and every link reads rigid.
+
+    The box: periodic, translating at (0.2, 0.1) as one plug, its density varying along x; the
+    stress friction must supply, |P − P̄| ≲ 0.15, is well inside γP ≈ 0.5.  Checked: without
+    the floor the later steps were certified at the round-off floor in 76–105 iterations
+    (0–30 with it), their velocity was uniform only to 9e-11, and none of their links read
+    rigid."""
+    solver = plane_solver((16, 16), friction=0.5, density="1 + 0.1*sin(2*pi*x)")
+    results = []
+    substep = solver._substep
+
+    def spy(*args, **kwargs):
+        res, impulse = substep(*args, **kwargs)
+        results.append(res)
+        return res, impulse
+
+    solver._substep = spy
+    state = solver.initial_velocity(["0.2", "0.1"])
+    reports = []
+    dt = 0.01
+    for k in range(4):
+        reports.append(solver.step(state, k * dt, dt))
+        state = reports[-1].velocity
+    assert len(results) == 4  # one substep each
+    u, w = state["face_velocity_x"], state["face_velocity_y"]
+    # one rigid translation, uniform to the transport's round-off (its momenta divided by the
+    # new masses), against 9e-11 without the floor; along y, where the density is uniform,
+    # at its speed of the start (along x the pressure force ρ̂∇h gives the box a small
+    # impulse: docs/plane.md, "Budgets")
+    eps = np.finfo(float).eps
+    assert np.ptp(u) <= 8 * eps * 0.2 and np.ptp(w) <= 8 * eps * 0.2
+    assert w.flat[0] == pytest.approx(0.1, rel=1e-12)
+    # the floor: Δt max|∂P/∂x| / ρ, with the log law's P' = P₀/(ρ_c − ρ) = 1/ln 2 at ρ = 1
+    # where the gradient 0.1·2π of ρ is steepest (the discrete gradient of 16 cells: 0.6 %
+    # less)
+    held = dt * 0.1 * 2 * np.pi / np.log(2.0)
+    assert results[0].force_speed == 0.0  # no warm start
+    for res, rep in zip(results[1:], reports[1:], strict=True):
+        assert res.converged and "at the round-off floor" not in res.message
+        assert res.force_speed == pytest.approx(held, rel=0.02)
+        for links in (rep.terms["rigid_links_x"].values, rep.terms["rigid_links_y"].values):
+            assert np.all(links == 1.0)

@@ -149,3 +149,16 @@ def test_energy_factor_is_the_largest_admissible(seed, where):
     larger = np.linspace(theta, 1.0, 50)[1:]
     if theta < 1.0:
         assert np.all([energy(t) > allowed for t in larger[larger > theta * (1 + 1e-9) + 1e-9]])
+
+
+def test_energy_factor_of_a_correction_orthogonal_to_a_full_budget_is_zero():
+    """The degenerate case of the guard's quadratic a θ² + b θ ≤ room: b = 0 and no room (the
+    upwind energy fills the budget, the correction orthogonal to the momentum), met by an
+    exactly uniform velocity, as the rigid polish leaves a jammed box.  Only θ = 0 is
+    admissible; the root formula read 0/0 there (a NaN velocity stopped such a run)."""
+    low = np.array([1.0, 1.0])
+    correction = np.array([1e-20, -1e-20])  # Σ low·correction = 0 exactly
+    mass = np.ones(2)
+    free = np.ones(2, dtype=bool)
+    theta = _energy_factor(low, correction, mass, free, budget=1.0)  # the upwind energy
+    assert theta == 0.0

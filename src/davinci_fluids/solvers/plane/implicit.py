@@ -108,6 +108,34 @@ def friction_block_scale(pressure_rows: sp.csr_matrix, friction_rows: sp.csr_mat
     return float(np.sqrt(weight * b_p / b_f))
 
 
+def pressure_force_speed(pressure_rows: sp.csr_matrix, mass: np.ndarray,
+                         dual: np.ndarray | None, dual_size: int) -> np.ndarray:  # fmt: skip
+    r"""The speed ``|M⁻¹ K_pᵀ q_p|`` [m s⁻¹] that the pressure block of ``dual`` (with its
+    gravity, whose potential it carries) gives each face in one step: for the previous
+    substep's dual, the velocity that the pressure gradient net of gravity changed in that
+    step, or that friction held.  Zeros without a dual (the first substep) or for one whose
+    size is not the step's ``dual_size`` (which the solver refuses).
+
+    It is a floor of the step's velocity scales (the energy scale of the stopping rule, the
+    rigid polish's and the plug links' thresholds: each takes the larger of its own speed and
+    this one).  A floor, not a term: the block's impulse includes gravity's, which the energy
+    scale already counts as ``|g| Δt``, and a flow in motion keeps the scales it had.
+    Without it those scales vanish where a flow jams: in a box that has come to rest, or that
+    translates as one plug along a periodic axis, the relative motion is zero while the
+    pressure gradient that friction holds is not, and a gap relative to the vanishing scale
+    could only be met at float64's round-off (measured on the benchmark's bump at 128²: about
+    1100 iterations a step once jammed, 210 with this term; benchmarks/RESULTS.md, stop 25).
+    Taken from the warm start rather than from the explicit gradient of P(ρ^n), which can be
+    far larger than what the implicit step realises (by the square of the acoustic Courant
+    number where the law is stiff).
+    """
+    n_p = pressure_rows.shape[0]
+    if dual is None or np.size(dual) != dual_size:
+        return np.zeros_like(mass)
+    q_p = np.asarray(dual, dtype=np.float64).reshape(-1)[:n_p]
+    return np.abs(pressure_rows.T @ q_p) / mass
+
+
 def minmod(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """The minmod limiter: the smaller slope when ``a`` and ``b`` agree in sign, else 0."""
     return np.where(a * b > 0, np.where(np.abs(a) < np.abs(b), a, b), 0.0)
@@ -194,6 +222,9 @@ class ImplicitResult:
     converged: bool
     message: str
     polished: bool  #: the returned velocity is a certified rigid polish candidate
+    #: the largest face speed of the warm start's pressure impulse [m s⁻¹]
+    #: (:func:`pressure_force_speed`), part of the step's velocity scale
+    force_speed: float
     residual: float  #: outer residual of the `paper` closure (NaN for strain_rate)
     outer: int  #: outer iterations
     friction_dissipation: float  #: Δt F(v) + Δt Σ wall terms [J m⁻¹]
@@ -350,15 +381,17 @@ def implicit_step(
         # absolute target: the energy scale of the step, i.e. the kinetic energy of the data
         # and of what gravity gives in one step, plus the work friction can do at that speed
         # over a cell (the friction terms are first order in a velocity error, so a gap
-        # relative to this scale bounds the velocity error by about tol · v_ref)
+        # relative to this scale bounds the velocity error by about tol · v_ref); the speeds
+        # are at least those the held pressure force gives in one step (``force``), which
+        # stay finite where the flow jams
         g_speed = float(np.hypot(*gravity)) * dt
 
         def energy_scale(velocity: np.ndarray, speed: float) -> float:
             # speed: the flow's velocity scale (the friction work is at most that over a cell)
-            v_ref = speed + g_speed
+            v_ref = max(speed + g_speed, force_speed)
             if wall_rows:
                 v_ref = max(v_ref, float(np.max(np.abs(Wval), initial=0.0)))
-            scale = 0.5 * float(np.sum(mass * (np.abs(velocity) + g_speed) ** 2))
+            scale = 0.5 * float(np.sum(mass * np.maximum(np.abs(velocity) + g_speed, force) ** 2))
             scale += v_ref / h_min * float(np.sum(kappa * coef))
             if wall_rows:
                 scale += v_ref * float(np.sum(Wcoef))
@@ -387,8 +420,14 @@ def implicit_step(
     relative = layout.relative_to_mean(data, mass, boosts)
     relative_speed = layout.velocity_scale(data, boosts)
     lab_speed = float(np.max(np.abs(data), initial=0.0))
+    # the speeds the pressure force gives the faces in a step, from the warm start: they keep
+    # the step's scales finite where a flow jams (pressure_force_speed)
+    dual_size = sum(int(np.prod(op.range_shape)) for op in ops)
+    force = pressure_force_speed(pressure_rows, mass, dual0, dual_size)
+    force_speed = float(np.max(force, initial=0.0))
     polish = rigid_polish(layout, mass, rotation=closure == "strain_rate",
-                          tol=float(np.sqrt(tol)) / h_min, frame=boosts)  # fmt: skip
+                          tol=float(np.sqrt(tol)) / h_min, frame=boosts,
+                          speed_floor=force_speed)  # fmt: skip
     if closure == "paper":
         # the first iterate is the strain-rate problem (c = 1), unless warm-started
         coef = np.ones(layout.nodes) if closure0 is None else closure0.copy()
@@ -459,7 +498,7 @@ def implicit_step(
         # the stopping rule bounds by the tolerance (docs/plane.md, "One step")
         gap=res.gap_abs / max(abs(res.primal), abs(res.dual_value), e_ref, 1e-300),
         iterations=iterations, converged=res.converged, message=res.message,
-        polished=bool(res.polished),
+        polished=bool(res.polished), force_speed=force_speed,
         residual=residual, outer=outer, friction_dissipation=fric, wall_work=wall_work,
         impulse_pressure=_face_sums(layout, imp_p), impulse_gravity=_face_sums(layout, imp_g),
         impulse_friction=_face_sums(layout, imp_f), impulse_walls=_face_sums(layout, imp_w),

@@ -73,7 +73,7 @@ def _faces_of(layout: MacLayout, cells: np.ndarray) -> tuple[np.ndarray, np.ndar
 
 
 def rigid_polish(layout: MacLayout, mass: np.ndarray, rotation: bool, tol: float,
-                 frame: tuple[bool, bool] = (False, False)):  # fmt: skip
+                 frame: tuple[bool, bool] = (False, False), speed_floor: float = 0.0):  # fmt: skip
     """The polish hook of the implicit step (module docstring): ``v ↦ candidate``.
 
     Parameters
@@ -89,10 +89,15 @@ def rigid_polish(layout: MacLayout, mass: np.ndarray, rotation: bool, tol: float
         Strain rate [s⁻¹] per unit of velocity below which a link is taken as rigid for the
         candidate: the threshold is ``tol`` times the flow's velocity scale
         (:meth:`~davinci_fluids.solvers.plane.mac.MacLayout.velocity_scale`: along the axes of
-        ``frame``, the range of the velocity).
+        ``frame``, the range of the velocity), at least ``speed_floor``.
     frame
         The velocity components whose mean flow is a symmetry of the step
         (:func:`~davinci_fluids.solvers.plane.implicit.galilean_components`).
+    speed_floor
+        A floor of the velocity scale [m s⁻¹]: the speed the step's held pressure force gives
+        in one step (:func:`~davinci_fluids.solvers.plane.implicit.pressure_force_speed`), so
+        that a jammed flow, whose relative motion is only the solver's error, still has a
+        threshold above that error.
     """
     lay = layout
     yu = (np.arange(lay.ny) + 0.5) * lay.hy  # positions relative to the box corner
@@ -101,7 +106,7 @@ def rigid_polish(layout: MacLayout, mass: np.ndarray, rotation: bool, tol: float
 
     def polish(v: np.ndarray) -> np.ndarray:
         u, w = lay.split(v)
-        vmax = lay.velocity_scale(v, frame)
+        vmax = max(lay.velocity_scale(v, frame), speed_floor)
         links = rigid_links(lay, u, w, tol * max(vmax, 1e-300), vorticity=not rotation)
         labels = link_components(*links)
         uc, wc = u.copy(), w.copy()

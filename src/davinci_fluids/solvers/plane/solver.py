@@ -416,7 +416,10 @@ class PlaneSolver:
         the flow's velocity scale: max|v| along walled axes, the velocity's range along the
         axes where a uniform velocity is a symmetry
         (:func:`~davinci_fluids.solvers.plane.implicit.galilean_components`), so that a
-        carried flow has the plugs of the flow at rest."""
+        carried flow has the plugs of the flow at rest; at least the speed of the step's held
+        pressure force (:func:`~davinci_fluids.solvers.plane.implicit.pressure_force_speed`),
+        so that a jammed flow, whose relative motion is the solver's error alone, is not
+        tested against that error."""
         lay = self.layout
         h = min(lay.hx, lay.hy)
         vmax = float(max(np.abs(res.u).max(), np.abs(res.w).max(), 1e-300))
@@ -428,7 +431,7 @@ class PlaneSolver:
         # the flow's velocity scale, the same in every frame moving along the axes where that
         # is a symmetry: the round-off floor above is the lab frame's, the rigidity test is not
         frame = galilean_components(lay.periodic, self.walls)
-        v_scale = lay.velocity_scale(lay.join(res.u, res.w), frame)
+        v_scale = max(lay.velocity_scale(lay.join(res.u, res.w), frame), res.force_speed)
         return floor + min(certified, np.sqrt(self.tolerance) * v_scale / h)
 
     def rigid_links(self, res) -> tuple[np.ndarray, np.ndarray]:

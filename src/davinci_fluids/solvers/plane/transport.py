@@ -225,7 +225,11 @@ def _energy_factor(low: np.ndarray, correction: np.ndarray, mass_new: np.ndarray
     if a + b <= room:
         return 1.0
     root = np.sqrt(b * b + 4.0 * a * room)  # a > 0 here; the two forms avoid cancellation
-    return float((root - b) / (2.0 * a) if b < 0 else 2.0 * room / (b + root))
+    if b < 0:
+        return float((root - b) / (2.0 * a))
+    # b = 0 with no room (an exactly uniform velocity, whose upwind energy fills the budget)
+    # leaves a θ² ≤ 0: θ = 0, where the formula would read 0/0
+    return float(2.0 * room / (b + root)) if b + root > 0 else 0.0
 
 
 def _advect_component(vel, mass_old, mass_new, flux_a, flux_b, periodic_a, periodic_b, dt,
