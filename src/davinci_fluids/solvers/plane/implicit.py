@@ -123,8 +123,9 @@ def pressure_force_speed(pressure_rows: sp.csr_matrix, mass: np.ndarray,
     Without it those scales vanish where a flow jams: in a box that has come to rest, or that
     translates as one plug along a periodic axis, the relative motion is zero while the
     pressure gradient that friction holds is not, and a gap relative to the vanishing scale
-    could only be met at float64's round-off (measured on the benchmark's bump at 128²: about
-    1100 iterations a step once jammed, 210 with this term; benchmarks/RESULTS.md, stop 25).
+    could only be met at float64's round-off (measured on the benchmark's bump at 128², once the
+    box translates as one plug: 1 228 iterations a step on average, 118 with this floor;
+    benchmarks/RESULTS.md, "Jammed flows", stop 25).
     Taken from the warm start rather than from the explicit gradient of P(ρ^n), which can be
     far larger than what the implicit step realises (by the square of the acoustic Courant
     number where the law is stiff).
