@@ -224,7 +224,7 @@ class ImplicitResult:
     message: str
     polished: bool  #: the returned velocity is a certified rigid polish candidate
     #: the largest face speed of the warm start's pressure impulse [m s⁻¹]
-    #: (:func:`pressure_force_speed`), part of the step's velocity scale
+    #: (:func:`pressure_force_speed`), the floor of the step's velocity scales
     force_speed: float
     residual: float  #: outer residual of the `paper` closure (NaN for strain_rate)
     outer: int  #: outer iterations
