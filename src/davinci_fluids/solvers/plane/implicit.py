@@ -422,7 +422,8 @@ def implicit_step(
     relative_speed = layout.velocity_scale(data, boosts)
     lab_speed = float(np.max(np.abs(data), initial=0.0))
     # the speeds the pressure force gives the faces in a step, from the warm start: they keep
-    # the step's scales finite where a flow jams (pressure_force_speed)
+    # the step's scales finite where a flow jams (pressure_force_speed).  dual0 is still in
+    # the unbalanced form here, which changes only the friction blocks, not q_p
     dual_size = sum(int(np.prod(op.range_shape)) for op in ops)
     force = pressure_force_speed(pressure_rows, mass, dual0, dual_size)
     force_speed = float(np.max(force, initial=0.0))
