@@ -1,6 +1,6 @@
 """The plane's dual solver set-up (stop 21): the friction block balanced against the pressure
-block in the dual's metric, and the extrapolated warm start.  Both change the solver's path,
-never the problem: the answers agree within the certificates, the dual that leaves a step is
+block in the dual's metric, and the extrapolated warm start; and (stop 26) the averaged primal
+candidate of the gap checks.  They change the solver's path, never the problem: the answers agree within the certificates, the dual that leaves a step is
 in one form whatever the balance, and a resumed run repeats the uninterrupted one bit for bit.
 """
 
@@ -11,8 +11,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from plane_helpers import plane_solver, walls_of
 
+import davinci_fluids.solvers.plane.implicit as implicit_module
 from davinci_fluids.model.boundary import Wall
 from davinci_fluids.solvers.plane.implicit import (
+    AVERAGE_CHECKS,
     FRICTION_BLOCK_WEIGHT,
     dual_row_bound,
     friction_block_scale,
@@ -96,6 +98,41 @@ def test_the_balance_changes_the_path_not_the_answer(walled):
         again = implicit_step(*args, **kw, tol=1e-10, friction_weight=w,
                               dual0=runs[other].dual)  # fmt: skip
         assert again.converged and again.iterations <= 20, (w, again.iterations)
+
+
+def test_an_averaged_primal_is_certified_and_is_the_answer_within_the_certificates(monkeypatch):
+    """The averaged primal candidate (``solve_certified``'s ``average_checks``): on a step of
+    a weaker bump (half the benchmark's velocity, 32², the long-run benchmark's Δt) the
+    certified primal is the mean of the last checks' iterates, and it is the minimiser within
+    the certificate: its distance to a tolerance-1e-10 solve, and to the solve without the
+    candidate, is at most what the two certificates allow (½‖v − v*‖²_M ≤ gap_abs each).
+    Checked: this step is certified at 582 iterations with the candidate, 621 without."""
+    bump = [f"0.2*{_F}", f"0.4*{_F}"]
+    solver = plane_solver((32, 32), friction=0.3)
+    state = solver.initial_velocity(bump)
+    dt = 0.9 * 0.4 / 32 / 1.5
+    args = (solver.layout, solver.eos, state["density"], state["face_velocity_x"],
+            state["face_velocity_y"], dt)  # fmt: skip
+    kw = dict(friction=0.3, closure="strain_rate", background_stress=np.zeros((2, 2)),
+              walls=solver._wall_specs(dt), gravity=solver.gravity_potential,
+              potential=solver.potential)  # fmt: skip
+    mass = np.concatenate([m.ravel() for m in solver.face_masses(args[2])])
+    averaged = implicit_step(*args, **kw, tol=1e-6)
+    assert AVERAGE_CHECKS > 0 and averaged.converged, averaged.message
+    assert "(averaged primal)" in averaged.message, averaged.message
+    monkeypatch.setattr(implicit_module, "AVERAGE_CHECKS", 0)
+    plain = implicit_step(*args, **kw, tol=1e-6)
+    reference = implicit_step(*args, **kw, tol=1e-10)
+    assert plain.converged and reference.converged
+    assert "averaged" not in plain.message + reference.message
+
+    def velocity(r):
+        return np.concatenate([r.u.ravel(), r.w.ravel()])
+
+    for other in (plain, reference):
+        dist = np.sqrt(np.sum(mass * (velocity(averaged) - velocity(other)) ** 2))
+        bound = np.sqrt(2 * averaged.gap_abs) + np.sqrt(2 * other.gap_abs)
+        assert dist <= bound * (1 + 1e-6), (dist, bound)
 
 
 # --- the extrapolated warm start and the solver's state -------------------------------------

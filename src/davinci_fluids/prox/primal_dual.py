@@ -39,6 +39,12 @@ _POLISH_REACH = 1e3
 # this factor: on the plane's benchmark bump no candidate was ever taken, and trying one at
 # every check (13–15 per solve) cost a sixth of a step at 256² (benchmarks/RESULTS.md, stop 22)
 _POLISH_RETRY = 10.0
+# the averaged primal candidate (``average_checks``) is tried once the gap is within this
+# factor of its target: near the end of a solve, where the check's primal sets the gap.  Set
+# by measurement on the plane's jamming steps at 128² (benchmarks/RESULTS.md, stop 26): with
+# 10³ (the polish's reach) the iterations were the same within 1.3 %, the candidate
+# evaluations up to 1.5× as many
+_AVERAGE_REACH = 10.0
 
 
 @dataclass
@@ -297,6 +303,7 @@ def solve_certified(
     adaptive_checks: bool = False,
     dual0_alternatives: Sequence[np.ndarray] = (),
     atol_limit: float = 0.0,
+    average_checks: int = 0,
 ) -> CertifiedResult:
     r"""Solve ``min_u ½‖u − w‖²_M + g(K u)`` by accelerated projected gradient on its dual,
     stopped on a certified relative duality gap.
@@ -375,6 +382,14 @@ def solve_certified(
         target.  The certificate is the same test at the checks that happen; the solve may run
         past its first certifiable iterate by at most the last spacing.  The plane uses it:
         there a check (with its polish attempt) costs about as much as ten iterations.
+    average_checks : int
+        ``k > 0``: a second primal candidate at the checks, the mean of the primal iterates
+        ``u(q)`` of the last ``k`` checks, evaluated with the current dual once the gap is
+        within ``_AVERAGE_REACH`` times its target (after ``k`` checks) and kept, like a
+        polish candidate (which is then built from it), only if its certified gap is lower.
+        Default 0 (off).  Where the dual has nearly converged but ``u(q)`` still carries the
+        iteration's oscillation in a slowly yielding region, the mean is the better primal
+        (see Notes, *Averaged primal*).  The plane uses ``k = 8``.
 
     Returns
     -------
@@ -408,6 +423,16 @@ def solve_certified(
     ``rounding`` estimates the round-off of the evaluation (``8 eps`` times the sensitivity of
     ``g`` to ``|K||u|`` and ``|Ku|``, plus smaller terms).
 
+    *Averaged primal.*  The gap of ``(u(q), q)`` is ``g(Ku) + g*(q) − <Ku, q>``, first order
+    in the error of ``Ku`` wherever the minimiser is rigid (``Ku* = 0`` with ``q`` strictly
+    inside its ball): there the oscillation that the momentum puts into successive iterates
+    ``u(q_k)`` costs a gap proportional to its amplitude, while the dual value has converged
+    (measured on the plane's jamming steps: ``D`` within 4e-12 of its best value while
+    ``P(u(q))`` stays 1e-9 above it, benchmarks/RESULTS.md, "The jamming phase", stop 26).
+    The gap is convex in ``u`` for a fixed ``q``, so the mean of recent iterates is certified
+    at most at the mean of their gaps against that ``q``, and it cancels part of the
+    oscillation (ergodic averaging of the primal sequence of a dual method; Nesterov 2005).
+
     *Scale-free.*  With ``rescale`` the solver works on ``ũ = u/s``, ``M̃ = M/μ``,
     ``K̃ = K/κ``, ``g̃(z) = g(κ s z)/(μ s²)``, with ``s``, ``μ``, ``κ`` powers of two near
     ``max |w|``, ``max m``, ``‖K‖``: an exact change of units, so a problem multiplied by
@@ -434,6 +459,8 @@ def solve_certified(
     IEEE Trans. Image Process. 18, 2419–2434 (2009).
     B. O'Donoghue and E. Candès, "Adaptive restart for accelerated gradient schemes",
     Found. Comput. Math. 15, 715–732 (2015).
+    Yu. Nesterov, "Smooth minimization of non-smooth functions", Math. Program. 103,
+    127–152 (2005) (the primal recovered as an average of the dual method's primal iterates).
     A. Chambolle, "An algorithm for total variation minimization and applications",
     J. Math. Imaging Vision 20, 89–97 (2004) (the dual of the TV prox).
 
@@ -457,6 +484,8 @@ def solve_certified(
         raise ValueError(f"atol_limit must be finite and >= 0, got {atol_limit!r}")
     if int(max_iter) < 1 or int(check_every) < 1:
         raise ValueError("max_iter and check_every must be >= 1")
+    if int(average_checks) < 0:
+        raise ValueError(f"average_checks must be >= 0, got {average_checks!r}")
     max_iter, check_every = int(max_iter), int(check_every)
     m, w, K, g = _validate(mass, data, K, g)
 
@@ -499,7 +528,8 @@ def solve_certified(
         run = _iterate(prob, q0 if q0 is None else _ldexp(q0, -e_dual), tol, atol_n, max_iter,
                        check_every, polish, ks, exact_zero=rescale and g.nonnegative,
                        inner=inner, adaptive_checks=adaptive_checks,
-                       alternatives=alternatives, atol_limit=limit_n)  # fmt: skip
+                       alternatives=alternatives, atol_limit=limit_n,
+                       average_checks=int(average_checks))  # fmt: skip
         primal, dual_value, gap_abs = (float(_ldexp(x, e_energy)) for x in
                                        (run.ev.primal, run.ev.dual, run.ev.gap))  # fmt: skip
         u = _ldexp(run.u, ks)
@@ -600,7 +630,8 @@ def _target(tol: float, ev: _Eval, atol: float, atol_limit: float) -> float:
 def _iterate(prob: _Problem, q0: np.ndarray | None, tol: float, atol: float, max_iter: int,
              check_every: int, polish, ks: int, exact_zero: bool = False,
              inner=None, adaptive_checks: bool = False,
-             alternatives: Sequence[np.ndarray] = (), atol_limit: float = 0.0) -> _Run:  # fmt: skip
+             alternatives: Sequence[np.ndarray] = (), atol_limit: float = 0.0,
+             average_checks: int = 0) -> _Run:  # fmt: skip
     """FISTA with gradient restart on the dual of ``prob``, stopped on the certified gap.
 
     ``exact_zero``: ``g ≥ 0`` and the problem is normalised (data of order 1), so a computed
@@ -609,7 +640,8 @@ def _iterate(prob: _Problem, q0: np.ndarray | None, tol: float, atol: float, max
     (:class:`~davinci_fluids.solvers.plane._dual_kernel.CompiledInnerLoop`), or None for the
     Python loop.  ``adaptive_checks``: the spacing of :func:`_next_check` instead of a fixed
     ``check_every``.  ``alternatives``: further warm starts; the one (``q0`` included) of the
-    largest finite dual objective, once projected, is the start.
+    largest finite dual objective, once projected, is the start.  ``average_checks``: the
+    averaged primal candidate (:func:`solve_certified`).
     """
     g, K = prob.g, prob.K
     q = np.zeros(K.range_shape) if q0 is None else g.project(q0)
@@ -639,11 +671,12 @@ def _iterate(prob: _Problem, q0: np.ndarray | None, tol: float, atol: float, max
     polish_failed_at = math.inf  # the gap at the last candidate that was not better
     hist_it: list[int] = []
     hist_best: list[float] = []
+    recent: list[np.ndarray] = []  # the primal iterates of the last average_checks checks
     spacing = check_every
     while True:
         u = prob.primal_of(z)
         ev = prob.evaluate(u, q, z)
-        polished = False
+        polished = averaged = False
         outside = g.barrier and math.isinf(ev.primal) and math.isfinite(ev.dual)
         if outside and it < max_iter:
             # the primal iterate is outside the barrier's domain (+inf): not yet a candidate
@@ -668,6 +701,18 @@ def _iterate(prob: _Problem, q0: np.ndarray | None, tol: float, atol: float, max
             rel, rnd = ev.rel(ev.gap), ev.rel(ev.rounding)
             target = _target(tol, ev, atol, atol_limit)
             reach = _POLISH_REACH * target  # the same as rel <= 1e3 tol without atol
+            if average_checks:
+                recent.append(u)
+                del recent[:-average_checks]
+                if (len(recent) == average_checks and ev.gap + ev.rounding > target
+                        and ev.gap <= _AVERAGE_REACH * target):  # fmt: skip
+                    mean = np.mean(recent, axis=0)
+                    ev_m = prob.evaluate(mean, q, z)
+                    if ev_m.finite and ev_m.gap < ev.gap:
+                        u, ev = mean, ev_m
+                        rel, rnd = ev.rel(ev.gap), ev.rel(ev.rounding)
+                        target = _target(tol, ev, atol, atol_limit)
+                        averaged = True
             if (polish is not None and ev.gap + ev.rounding > target and ev.gap <= reach
                     and ev.gap * _POLISH_RETRY <= polish_failed_at):  # fmt: skip
                 cand = _ldexp(np.asarray(polish(_ldexp(u, ks)), dtype=np.float64), -ks)
@@ -684,7 +729,8 @@ def _iterate(prob: _Problem, q0: np.ndarray | None, tol: float, atol: float, max
             hist_it.append(it)
             hist_best.append(best)
             if ev.gap + ev.rounding <= target:
-                how = f" after {it} iterations" + (" (polished primal)" if polished else "")
+                how = f" after {it} iterations" + (" (polished primal)" if polished else
+                                                   " (averaged primal)" if averaged else "")  # fmt: skip
                 relative = f"converged: relative gap {rel:.3e} (+ round-off estimate {rnd:.1e})"
                 if rel + rnd <= tol:
                     message = f"{relative} <= tol {tol:.1e}{how}"

@@ -71,6 +71,13 @@ SIDES = ("left", "right", "bottom", "top")
 #: (node groups only) the stiffest box took 2.5× more
 FRICTION_BLOCK_WEIGHT = 8.0
 
+#: the averaged primal candidate of the certified solver (``solve_certified``'s
+#: ``average_checks``): the mean of the primal iterates of this many recent gap checks.
+#: Measured on the benchmark bump's jamming steps at 128² (benchmarks/RESULTS.md, "The
+#: jamming phase", stop 26): with 8, 24–27 % fewer iterations on the steps of 1 300–4 800
+#: iterations, 1–3 % fewer on the two hardest (6 800 and 8 100); 16 and 32 gained less
+AVERAGE_CHECKS = 8
+
 
 def dual_row_bound(A: sp.csr_matrix, mass: np.ndarray) -> float:
     r"""An upper bound of the largest Gershgorin row sum of the block's dual Gram matrix
@@ -411,7 +418,8 @@ def implicit_step(
                                  rescale=False, atol=tol * e_ref, atol_limit=tol * e_lab,
                                  polish=polish,
                                  inner_loop=compile_inner_loop if compiled else None,
-                                 adaptive_checks=True, dual0_alternatives=alternatives)  # fmt: skip
+                                 adaptive_checks=True, dual0_alternatives=alternatives,
+                                 average_checks=AVERAGE_CHECKS)  # fmt: skip
         return result, e_ref
 
     # candidates whose near-rigid regions are made exactly rigid (kept only if certified
