@@ -1,7 +1,8 @@
 """The plane's dual solver set-up (stop 21): the friction block balanced against the pressure
 block in the dual's metric, and the extrapolated warm start; and (stop 26) the averaged primal
-candidate of the gap checks.  They change the solver's path, never the problem: the answers agree within the certificates, the dual that leaves a step is
-in one form whatever the balance, and a resumed run repeats the uninterrupted one bit for bit.
+candidate of the gap checks.  They change the solver's path, never the problem: the answers
+agree within the certificates, the dual that leaves a step is in one form whatever the
+balance, and a resumed run repeats the uninterrupted one bit for bit.
 """
 
 import numpy as np
@@ -61,21 +62,27 @@ def test_the_block_scale_balances_the_bounds_and_none_is_unbalanced():
 
 
 # --- one implicit step with and without the balance -------------------------------------------
-def _step_problem(walled: bool):
-    """An implicit step of the bump: periodic, or in a box with a moving frictional wall."""
+def _step_problem(walled: bool, cells=(12, 12), velocity=BUMP, dt=0.01):
+    """An implicit step of ``velocity`` (the bump) at friction 0.3: periodic on ``cells``, or
+    in a 12 × 10 box with a moving frictional wall."""
     if walled:
         walls = walls_of("box", top=Wall(type="frictional", friction=0.4, velocity=0.5,
                                          side="top"))  # fmt: skip
         solver = plane_solver((12, 10), walls=walls, friction=0.3, gravity=(0.0, -1.0))
     else:
-        solver = plane_solver((12, 12), friction=0.3)
-    state = solver.initial_velocity(BUMP)
+        solver = plane_solver(cells, friction=0.3)
+    state = solver.initial_velocity(velocity)
     args = (solver.layout, solver.eos, state["density"], state["face_velocity_x"],
-            state["face_velocity_y"], 0.01)  # fmt: skip
+            state["face_velocity_y"], dt)  # fmt: skip
     kw = dict(friction=0.3, closure="strain_rate", background_stress=np.zeros((2, 2)),
-              walls=solver._wall_specs(0.01), gravity=solver.gravity_potential,
+              walls=solver._wall_specs(dt), gravity=solver.gravity_potential,
               potential=solver.potential)  # fmt: skip
     return solver, args, kw
+
+
+def _velocity(res) -> np.ndarray:
+    """The face velocities of an implicit step's result, as one unknown vector."""
+    return np.concatenate([res.u.ravel(), res.w.ravel()])
 
 
 @pytest.mark.parametrize("walled", [False, True])
@@ -91,7 +98,7 @@ def test_the_balance_changes_the_path_not_the_answer(walled):
     runs = {w: implicit_step(*args, **kw, tol=1e-10, friction_weight=w) for w in weights}
     for r in runs.values():
         assert r.converged, r.message
-    v = {w: np.concatenate([r.u.ravel(), r.w.ravel()]) for w, r in runs.items()}
+    v = {w: _velocity(r) for w, r in runs.items()}
     dist = np.sqrt(np.sum(mass * (v[None] - v[FRICTION_BLOCK_WEIGHT]) ** 2))
     assert dist <= sum(np.sqrt(2 * r.gap_abs) for r in runs.values()) * (1 + 1e-6)
     for w, other in (weights, weights[::-1]):
@@ -107,15 +114,8 @@ def test_an_averaged_primal_is_certified_and_is_the_answer_within_the_certificat
     the certificate: its distance to a tolerance-1e-10 solve, and to the solve without the
     candidate, is at most what the two certificates allow (½‖v − v*‖²_M ≤ gap_abs each).
     Checked: this step is certified at 582 iterations with the candidate, 621 without."""
-    bump = [f"0.2*{_F}", f"0.4*{_F}"]
-    solver = plane_solver((32, 32), friction=0.3)
-    state = solver.initial_velocity(bump)
-    dt = 0.9 * 0.4 / 32 / 1.5
-    args = (solver.layout, solver.eos, state["density"], state["face_velocity_x"],
-            state["face_velocity_y"], dt)  # fmt: skip
-    kw = dict(friction=0.3, closure="strain_rate", background_stress=np.zeros((2, 2)),
-              walls=solver._wall_specs(dt), gravity=solver.gravity_potential,
-              potential=solver.potential)  # fmt: skip
+    solver, args, kw = _step_problem(False, cells=(32, 32), velocity=[f"0.2*{_F}", f"0.4*{_F}"],
+                                     dt=0.9 * 0.4 / 32 / 1.5)  # fmt: skip
     mass = np.concatenate([m.ravel() for m in solver.face_masses(args[2])])
     averaged = implicit_step(*args, **kw, tol=1e-6)
     assert AVERAGE_CHECKS > 0 and averaged.converged, averaged.message
@@ -125,12 +125,8 @@ def test_an_averaged_primal_is_certified_and_is_the_answer_within_the_certificat
     reference = implicit_step(*args, **kw, tol=1e-10)
     assert plain.converged and reference.converged
     assert "averaged" not in plain.message + reference.message
-
-    def velocity(r):
-        return np.concatenate([r.u.ravel(), r.w.ravel()])
-
     for other in (plain, reference):
-        dist = np.sqrt(np.sum(mass * (velocity(averaged) - velocity(other)) ** 2))
+        dist = np.sqrt(np.sum(mass * (_velocity(averaged) - _velocity(other)) ** 2))
         bound = np.sqrt(2 * averaged.gap_abs) + np.sqrt(2 * other.gap_abs)
         assert dist <= bound * (1 + 1e-6), (dist, bound)
 

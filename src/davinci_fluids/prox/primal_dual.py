@@ -729,8 +729,9 @@ def _iterate(prob: _Problem, q0: np.ndarray | None, tol: float, atol: float, max
             hist_it.append(it)
             hist_best.append(best)
             if ev.gap + ev.rounding <= target:
-                how = f" after {it} iterations" + (" (polished primal)" if polished else
-                                                   " (averaged primal)" if averaged else "")  # fmt: skip
+                which = " (polished primal)" if polished else (
+                    " (averaged primal)" if averaged else "")  # fmt: skip
+                how = f" after {it} iterations{which}"
                 relative = f"converged: relative gap {rel:.3e} (+ round-off estimate {rnd:.1e})"
                 if rel + rnd <= tol:
                     message = f"{relative} <= tol {tol:.1e}{how}"
